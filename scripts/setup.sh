@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Set up muc_ros on a fresh machine: .venv, pinned packages, the muc_msgs interface package, muc_ros
+# (editable), then verify. Idempotent: each step is skipped when its inputs have not changed.
+# Usage: scripts/setup.sh [--with-landmarks]   (env: PYTHON=python3.11, VENV=.venv)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+VENV=${VENV:-$ROOT/.venv}
+PYTHON=${PYTHON:-python3.11}
+STAMPS=$VENV/.muc_stamps
+WITH_LANDMARKS=0
+for arg in "$@"; do
+  case "$arg" in
+    --with-landmarks) WITH_LANDMARKS=1 ;;
+    -h|--help) sed -n '2,5p' "$0"; exit 0 ;;
+    *) echo "setup: unknown option '$arg' (allowed: --with-landmarks)" >&2; exit 2 ;;
+  esac
+done
+
+step() { STEP="$1"; printf '[setup] %s\n' "$1"; }
+trap 'echo "[setup] FAILED at step: ${STEP:-start} (see the output above)" >&2' ERR
+
+# Run a step only when the hash of its inputs changed since its last success.
+stamp_ok() { [ -f "$STAMPS/$1" ] && [ "$(cat "$STAMPS/$1")" = "$2" ]; }
+stamp_set() { mkdir -p "$STAMPS"; echo "$2" > "$STAMPS/$1"; }
+hash_of() { cat "$@" | sha256sum | cut -d' ' -f1; }
+
+step "python virtual environment ($VENV)"
+if [ ! -x "$VENV/bin/python" ]; then
+  command -v "$PYTHON" >/dev/null || { echo "setup: $PYTHON not found; set PYTHON=..." >&2; false; }
+  "$PYTHON" -m venv "$VENV"
+fi
+PY=$VENV/bin/python
+
+REQS=(requirements/ros.txt requirements/base.txt requirements/test.txt)
+[ "$WITH_LANDMARKS" = 1 ] && REQS+=(requirements/landmarks.txt)
+step "pinned packages (${REQS[*]})"
+h=$(hash_of "${REQS[@]}" scripts/setup.sh)
+if ! stamp_ok packages "$h"; then
+  args=(); for r in "${REQS[@]}"; do args+=(-r "$r"); done
+  mkdir -p build
+  "$PY" -m pip install --quiet --disable-pip-version-check "${args[@]}" > build/pip.log 2>&1 \
+    || { grep -v "^WARNING: Location" build/pip.log | tail -30; false; }
+  "$PY" -m pip check > /dev/null || { "$PY" -m pip check; false; }
+  rm -f "$STAMPS/msgs"   # message wheels reinstalled: their CMake exports need patching again
+  stamp_set packages "$h"
+fi
+
+step "patch the message wheels' CMake exports to this interpreter"
+"$PY" scripts/patch_ros_cmake.py "$VENV"
+
+step "build and install msg_defs/muc_msgs into the venv"
+h=$(hash_of msg_defs/muc_msgs/CMakeLists.txt msg_defs/muc_msgs/package.xml msg_defs/muc_msgs/msg/*.msg)
+if ! stamp_ok msgs "$h" || ! "$PY" -c "import muc_msgs.msg" 2>/dev/null; then
+  export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
+  rm -rf build/muc_msgs; mkdir -p build
+  cmake -S msg_defs/muc_msgs -B build/muc_msgs -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
+        -DPython3_EXECUTABLE="$PY" -DCMAKE_INSTALL_PREFIX="$VENV" > build/muc_msgs.cmake.log 2>&1 \
+    || { tail -30 build/muc_msgs.cmake.log; false; }
+  cmake --build build/muc_msgs -j "$(nproc)" > build/muc_msgs.build.log 2>&1 \
+    || { tail -30 build/muc_msgs.build.log; false; }
+  cmake --install build/muc_msgs > /dev/null
+  stamp_set msgs "$h"
+fi
+
+step "install muc_ros (editable)"
+h=$(hash_of setup.py setup.cfg package.xml)
+if ! stamp_ok muc_ros "$h"; then
+  "$PY" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+  stamp_set muc_ros "$h"
+fi
+
+step "verify"
+"$PY" -c "import rclpy, muc_msgs.msg, muc_ros, cv2, torch; print('[setup] ok: rclpy, muc_msgs, muc_ros', muc_ros.__version__, '| torch', torch.__version__, '| cv2', cv2.__version__)"
+if [ "$WITH_LANDMARKS" = 1 ]; then
+  "$PY" -c "import mediapipe; print('[setup] ok: mediapipe', mediapipe.__version__)"
+fi
