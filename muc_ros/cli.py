@@ -1,22 +1,22 @@
-"""The `muc-ros` command: one entry point, one sub-command per job."""
+"""The `muc-ros` command: one entry point, one sub-command per job.
+
+Each sub-command lives beside the code it drives, in a module with
+`add_parser(subparsers) -> None` that registers itself and sets `func(args) -> int`.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from typing import Callable, Sequence
 
 from muc_ros import __version__
 
-
-def _cmd_check(args: argparse.Namespace) -> int:
-    """Import every layer and report what is available."""
-    import rclpy  # noqa: F401  (the check is that these import)
-    import muc_msgs.msg  # noqa: F401
-    import torch
-
-    print(f"muc_ros {__version__}: rclpy and muc_msgs import; torch {torch.__version__}")
-    return 0
+# Modules that register sub-commands, in the order `muc-ros --help` lists them.
+COMMAND_MODULES = [
+    "muc_ros.check",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,8 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"muc_ros {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="<command>")
-    check = sub.add_parser("check", help="verify the installation (imports, messages, models)")
-    check.set_defaults(func=_cmd_check)
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).add_parser(sub)
     return parser
 
 
@@ -39,7 +39,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         parser.print_help()
         return 2
-    return func(args)
+    try:
+        return int(func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -69,6 +69,8 @@ if ! stamp_ok muc_ros "$h"; then
   "$PY" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
   stamp_set muc_ros "$h"
 fi
+# setup.cfg puts console scripts under lib/muc_ros (where `ros2 run` looks); expose the CLI on PATH
+ln -sf ../lib/muc_ros/muc-ros "$VENV/bin/muc-ros"
 
 step "verify"
 "$PY" -c "import rclpy, muc_msgs.msg, muc_ros, cv2, torch; print('[setup] ok: rclpy, muc_msgs, muc_ros', muc_ros.__version__, '| torch', torch.__version__, '| cv2', cv2.__version__)"

@@ -1,0 +1,44 @@
+"""Benchmarks behind `muc-ros bench`: each area module exposes `run(quick: bool) -> list[BenchRow]`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+
+@dataclass
+class BenchRow:
+    """One measured number, with the baseline measured alongside it in the same run.
+
+    ratio = baseline / value for times (higher is better for us), so "2.0x" means twice as fast.
+    """
+
+    group: str
+    case: str
+    value: float
+    unit: str
+    baseline: Optional[float] = None
+    baseline_name: str = ""
+    target: str = ""
+    note: str = ""
+
+    @property
+    def ratio(self) -> Optional[float]:
+        if self.baseline is None or self.value == 0:
+            return None
+        return self.baseline / self.value
+
+
+def time_ms(fn: Callable[[], object], repeats: int, warmup: int = 2) -> float:
+    """Median wall time of fn() in milliseconds over `repeats` runs after `warmup` runs."""
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(samples))

@@ -1,0 +1,1 @@
+"""Single-view encoders behind one interface (see base.py)."""
