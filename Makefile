@@ -1,0 +1,26 @@
+# The two commands of the README:
+#   make demo   set up (.venv, pinned packages, muc_msgs, muc_ros) and run the main job
+#   make test   run the test suite (unit + graph tiers) in that venv
+VENV ?= .venv
+PY := $(VENV)/bin/python
+
+.PHONY: demo setup test test-slow bench clean
+
+demo: setup
+	$(VENV)/bin/muc-ros demo
+
+setup:
+	bash scripts/setup.sh
+
+test:
+	@test -x $(PY) || { echo "no $(VENV): run 'make demo' (or 'make setup') first" >&2; exit 2; }
+	$(PY) -m pytest
+
+test-slow:
+	$(PY) -m pytest -m slow
+
+bench:
+	$(VENV)/bin/muc-ros bench
+
+clean:
+	rm -rf build muc_demo
