@@ -16,7 +16,15 @@ from muc_ros import __version__
 # Modules that register sub-commands, in the order `muc-ros --help` lists them.
 COMMAND_MODULES = [
     "muc_ros.check",
+    "muc_ros.ros.bringup",
     "muc_ros.bench.cli",
+    "muc_ros.bag.sim_command",
+    "muc_ros.bag.replay_command",
+    "muc_ros.bag.bag_command",
+    "muc_ros.fusion.train_command",
+    "muc_ros.eval.eval_command",
+    "muc_ros.encoder.smplerx.check_command",
+    "muc_ros.body.cli",
 ]
 
 

@@ -1,0 +1,45 @@
+# Training recipe of the fusion checkpoint for the "landmarks" encoder (muc_ros/data/fusion_landmarks.pt).
+#   muc-ros train --config config/train_landmarks.yaml            (~20 min on 1 CPU core)
+#   muc-ros train --config config/train_landmarks.yaml --resume   (continue from <output>/last.pt)
+# The final checkpoint is <output>/fusion.pt; copy it to muc_ros/data/fusion_landmarks.pt to ship it.
+#
+# Views come from the landmark view model (muc_ros/sim/landmark_views.py): synthetic BlazePose
+# landmarks with MediaPipe-like noise, fitted by the backend's own estimator, so the tokens are
+# exactly the ones the backend publishes (task 31 x 16, hands 2 x 16).
+seed: 0
+output: runs/fusion_landmarks
+threads: 1                   # torch threads (shared 2-core machine)
+body_model_path: null        # null: the embedded model; or a folder / SMPLX_NEUTRAL.npz
+
+data:
+  source: simulator
+  view_model: landmarks      # simulated | landmarks
+  train_samples: 6000        # independent multi-view samples (random body, shape, rig)
+  val_samples: 500
+  num_cameras: 4             # views per sample; each batch keeps a random subset of 1..4
+  seed: 1                    # validation uses seed + 1000
+  cache: runs/fusion_landmarks/data
+  noise: {}                  # LandmarkNoise overrides (muc_ros/sim/landmark_views.py), e.g. {gross_prob: 0.1}
+
+model:
+  task_tokens: [31, 16]      # the landmarks encoder's token shapes (muc_ros/encoder/landmarks/tokens.py)
+  hand_tokens: [2, 16]
+  jrn_hidden: 128
+  srn_map_size: 32
+  srn_channels: [32, 64, 128]
+
+jrn:
+  epochs: 10
+  batch_size: 128
+  lr: 1.0e-3
+  loss_weights: {smplx: 1.0, joint2d: 1.0, jrn: 0.1}
+
+# The landmark backend publishes neutral betas and expression (zeros) in every view, so any convex
+# combination the SRN picks is the same zero vector: there is nothing to learn, the stage is skipped
+# (its weights stay at their initial values, its output is exactly the views' common value).
+srn:
+  epochs: 0
+  batch_size: 64
+  lr: 1.0e-3
+  samples: 64
+  loss_weights: {smplx: 1.0, surface: 1.0}

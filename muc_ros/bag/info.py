@@ -1,0 +1,60 @@
+"""`ros2 bag info`-style summary of a bag: files, duration, start/end, topics with types and counts."""
+
+from __future__ import annotations
+
+import os
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import List
+
+from muc_ros.bag.io import BagReader
+
+
+def _size(path: Path) -> int:
+    if path.is_file():
+        return path.stat().st_size
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def _human_bytes(n: int) -> str:
+    value = float(n)
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if value < 1024 or unit == "GiB":
+            return f"{value:.1f} {unit}" if unit != "B" else f"{n} B"
+        value /= 1024
+    return f"{n} B"
+
+
+def _stamp(ns: int) -> str:
+    sec, nsec = divmod(int(ns), 1_000_000_000)
+    when = datetime.fromtimestamp(sec, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    return f"{when}.{nsec // 1_000_000:03d} UTC ({sec}.{nsec:09d})"
+
+
+def describe_bag(path: os.PathLike | str) -> List[str]:
+    """Lines describing the bag at `path` (raises BagError when it cannot be read)."""
+    path = Path(path)
+    with BagReader(path) as reader:
+        topics = reader.topics
+        lines = [
+            f"Files:             {path}",
+            f"Bag size:          {_human_bytes(_size(path))}",
+            f"Storage id:        {'sqlite3' if path.suffix == '.db3' or any(path.glob('*.db3')) else 'mcap'}",
+            f"Duration:          {reader.duration_ns / 1e9:.3f} s",
+            f"Start:             {_stamp(reader.start_ns) if reader.message_count else '-'}",
+            f"End:               {_stamp(reader.end_ns) if reader.message_count else '-'}",
+            f"Messages:          {reader.message_count}",
+            f"Topics:            {len(topics)}",
+        ]
+        width = max((len(t.name) for t in topics), default=0)
+        type_width = max((len(t.msgtype) for t in topics), default=0)
+        for t in topics:
+            rate = ""
+            if t.count > 1 and reader.duration_ns > 0:
+                rate = f"  ~{(t.count - 1) / (reader.duration_ns / 1e9):.1f} Hz"
+            qos = ""
+            if t.qos:
+                q = t.qos[0]
+                qos = f"  qos: {q.reliability.name.lower()}/{q.durability.name.lower()}/depth {q.depth}"
+            lines.append(f"  {t.name:<{width}}  {t.msgtype:<{type_width}}  {t.count:>7} msgs{rate}{qos}")
+    return lines

@@ -1,0 +1,305 @@
+"""Offline replay: the live pipeline (encoders, synchroniser, fusion) run over a bag, no DDS.
+
+Messages are taken in log-time order and go through the fusion node's own core
+(muc_ros.ros.fusion_core.FusionCore: validation, synchroniser, FusionPipeline, smoothing, output
+rate limits) with the bag's log time as the clock, where the live node uses its node clock. With ViewEstimate topics in the bag only fusion runs; with images only, an
+encoder backend turns every image into a ViewEstimate first (the simulated backend reads the true
+body from the bag's ground-truth topic). The output bag holds the inputs used plus FusedBody, the
+mesh and the RViz markers, each written at the log time its synchronised set was completed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import yaml
+
+from muc_ros.bag import convert as C
+from muc_ros.bag.io import DEFAULT_QOS, BagError, BagReader, BagWriter, TopicSummary
+from muc_ros.fusion.body_io import run_body
+from muc_ros.ros.diagnostics import NodeStats
+from muc_ros.ros.fusion_core import FusionCore, FusionSettings
+from muc_ros.ros.params import FUSION_PARAMS, ParameterError, validate_fusion
+from muc_ros.types import BodyGroundTruth, BodyMesh, FusedBody, ImageFrame, InvalidInput, SmplxParams, ViewEstimate
+
+VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+GROUND_TRUTH_TYPE = "muc_msgs/msg/BodyGroundTruth"
+FUSED_TYPE = "muc_msgs/msg/FusedBody"
+MESH_TYPE = "muc_msgs/msg/BodyMesh"
+MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
+# the fusion node's outputs ('fused_body', 'mesh', 'markers') as a node in the root namespace names them
+FUSED_TOPIC = "/fused_body"
+MESH_TOPIC = "/mesh"
+MARKERS_TOPIC = "/markers"
+
+
+def load_params_file(path: Path | str, node_name: str = "fusion_node") -> Dict[str, Any]:
+    """Parameters of `node_name` from a ROS 2 parameter YAML file, nested keys joined with '.'.
+
+    Takes the sections '/**', then one whose name ends in node_name (later ones win).
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read parameter file: {exc}") from None
+    values: Dict[str, Any] = {}
+    sections = [k for k in data if k == "/**"] + [k for k in data if k != "/**" and str(k).rstrip("/").endswith(node_name)]
+    for key in sections:
+        params = (data[key] or {}).get("ros__parameters", {})
+        values.update(_flatten(params))
+    return values
+
+
+def _flatten(tree: Dict[str, Any], prefix: str = "") -> Dict[str, Any]:
+    out: Dict[str, Any] = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def replay_settings(params: Dict[str, Any], view_topics: Sequence[str]) -> FusionSettings:
+    """The fusion node's settings from its parameter defaults, updated with `params`.
+
+    view_topics (the bag's ViewEstimate topics) are used unless params name view_topics; relative
+    names there are taken from the root namespace, as a node started without a namespace would.
+    """
+    values = {spec.name: spec.default for spec in FUSION_PARAMS}
+    unknown = sorted(set(params) - set(values))
+    if unknown:
+        raise ParameterError(unknown[0], params[unknown[0]], "a fusion node parameter: " + ", ".join(sorted(values)))
+    values.update(params)
+    values["view_topics"] = ["/" + t.lstrip("/") for t in params["view_topics"]] if "view_topics" in params \
+        else list(view_topics)
+    return FusionSettings.from_params(validate_fusion(values))
+
+
+@dataclass
+class ReplayResult:
+    """What a replay did: counts, drops by reason, times (wall and bag, seconds), the fused bodies."""
+
+    output: Path
+    inputs: str  # "views" or "images"
+    view_topics: List[str]
+    stats: NodeStats
+    dropped: Counter = field(default_factory=Counter)
+    wall_s: float = 0.0
+    bag_s: float = 0.0
+    bodies: List[FusedBody] = field(default_factory=list)
+    ground_truth: Dict[int, BodyGroundTruth] = field(default_factory=dict)
+    body_model: Any = None
+
+    @property
+    def fused(self) -> int:
+        return len(self.bodies)
+
+    @property
+    def realtime_factor(self) -> float:
+        """Bag duration / wall time: how many times faster than real time the replay ran."""
+        return self.bag_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+def _namespace(topic: str) -> str:
+    """'/cam0/image' -> 'cam0' (the camera namespace of a per-camera topic)."""
+    parts = [p for p in topic.split("/") if p]
+    return parts[-2] if len(parts) >= 2 else parts[0]
+
+
+INPUT_KINDS = ("auto", "views", "images")
+
+
+def _select_inputs(path: Path, topics: Sequence[TopicSummary], kind: str) -> Tuple[str, List[str]]:
+    """('views', ViewEstimate topics) or ('images', Image topics); kind 'auto' prefers views."""
+    if kind not in INPUT_KINDS:
+        raise ValueError(f"inputs: got '{kind}', allowed: {', '.join(INPUT_KINDS)}")
+    found = {"views": [t.name for t in topics if t.msgtype == VIEW_TYPE and t.count],
+             "images": [t.name for t in topics if t.msgtype == IMAGE_TYPE and t.count]}
+    for candidate in (("views", "images") if kind == "auto" else (kind,)):
+        if found[candidate]:
+            return candidate, found[candidate]
+    wanted = {"auto": f"{VIEW_TYPE} or {IMAGE_TYPE}", "views": VIEW_TYPE, "images": IMAGE_TYPE}[kind]
+    listed = ", ".join(f"{t.name} ({t.msgtype}, {t.count})" for t in topics) or "no topics"
+    raise BagError(f"{path}: no camera topics: expected {wanted} messages, found {listed}")
+
+
+class _BagSink:
+    """FusionCore's outputs written into the output bag at the current bag time."""
+
+    def __init__(self, writer: BagWriter, result: ReplayResult):
+        self.writer, self.result = writer, result
+        self.now_ns = 0
+
+    def fused_body(self, body: FusedBody) -> None:
+        self.writer.write_msg(FUSED_TOPIC, self.now_ns, C.fused_to_msg(body))
+        self.result.bodies.append(body)
+
+    def mesh(self, mesh: BodyMesh) -> None:
+        self.writer.write_msg(MESH_TOPIC, self.now_ns, C.mesh_to_msg(mesh))
+
+    def markers(self, cdr: bytes) -> None:
+        self.writer.write(MARKERS_TOPIC, self.now_ns, cdr)
+
+
+class _ImageEncoder:
+    """Image messages -> ViewEstimates with an encoder backend (image-only bags).
+
+    CameraInfo (full-camera K and binning) gives the simulated backend each camera's intrinsics;
+    binned images are scaled back up to the camera's resolution before they reach the backend.
+    """
+
+    def __init__(self, backend_name: str, seed: int, ground_truth: Dict[int, BodyGroundTruth], infos: Dict[str, Any]):
+        self.backend_name, self.seed, self.ground_truth, self.infos = backend_name, seed, ground_truth, infos
+        self._backend = None
+
+    def _backend_for(self):
+        if self._backend is None:
+            from muc_ros.encoder.base import create_backend
+
+            options: Dict[str, Any] = {}
+            if self.backend_name == "simulated":
+                intrinsics = {cam: tuple(float(v) for v in (i.k[0], i.k[4], i.k[2], i.k[5]))
+                              for cam, i in self.infos.items() if C.camera_info_intrinsics(i) is not None}
+                options = {"seed": self.seed, "intrinsics": intrinsics}
+            self._backend = create_backend(self.backend_name, **options)
+        return self._backend
+
+    def estimate(self, camera_id: str, msg) -> Optional[ViewEstimate]:
+        stamp = C.stamp_to_ns(msg.header.stamp)
+        pixels = C.image_from_msg(msg)
+        info = self.infos.get(camera_id)
+        if info is not None and (info.binning_x > 1 or info.binning_y > 1):
+            pixels = np.repeat(np.repeat(pixels, max(1, info.binning_y), 0), max(1, info.binning_x), 1)
+        frame = ImageFrame(stamp_ns=stamp, camera_id=camera_id, frame_id=msg.header.frame_id, pixels=pixels,
+                           ground_truth=self.ground_truth.get(stamp))
+        return self._backend_for().estimate([frame])[0]
+
+
+def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[str, Any]] = None,
+               pipeline=None, inputs: str = "auto", encoder: str = "simulated", encoder_seed: int = 0,
+               overwrite: bool = False, progress: Optional[Callable[[int, int], None]] = None) -> ReplayResult:
+    """Run the fusion node's pipeline over the bag at `in_path`; write `out_path` (directory or .mcap).
+
+    params: fusion node parameters (muc_ros.ros.params.FUSION_PARAMS names) over their defaults.
+    pipeline: a FusionPipeline (default: created from params as the node creates it); its body model
+    poses the smoothed mesh and colours the markers.
+    inputs: 'views' (fuse the ViewEstimate topics), 'images' (run the encoder on the Image topics
+    first) or 'auto' (views when the bag has them). encoder, encoder_seed: backend for images. progress(n, total) gets the number of
+    messages handled since its last call and the number the replay reads in all. Raises BagError for bags that cannot be used (nothing is left at
+    out_path then) and ParameterError for bad parameters.
+    """
+    in_path, out_path = Path(in_path), Path(out_path)
+    params = dict(params or {})
+    with BagReader(in_path) as reader:
+        topics = reader.topics
+        if reader.message_count == 0:
+            raise BagError(f"{in_path}: the bag holds no messages")
+        inputs, input_topics = _select_inputs(in_path, topics, inputs)
+        view_topics = input_topics if inputs == "views" else [f"/{_namespace(t)}/view_estimate" for t in input_topics]
+        settings = replay_settings(params, view_topics)
+        missing = [t for t in settings.view_topics if inputs == "views" and t not in input_topics]
+        if missing:
+            raise BagError(f"{in_path}: view topics {', '.join(missing)} (from the parameters) are not in the bag")
+        by_name = {t.name: t for t in topics}
+        gt_topics = [t.name for t in topics if t.msgtype == GROUND_TRUTH_TYPE]
+        info_topics = [t.name for t in topics if t.msgtype == CAMERA_INFO_TYPE] if inputs == "images" else []
+        if pipeline is None:
+            pipeline = _create_pipeline(params)
+        body_model = pipeline.body_model
+        result = ReplayResult(output=out_path, inputs=inputs, view_topics=settings.view_topics,
+                              stats=NodeStats("replay"), body_model=body_model)
+        for message in reader.messages(gt_topics):
+            gt = C.ground_truth_from_msg(reader.deserialize(message))
+            result.ground_truth[gt.stamp_ns] = gt
+        infos: Dict[str, Any] = {}  # camera id -> its first CameraInfo
+        for message in reader.messages(info_topics):
+            infos.setdefault(_namespace(message.topic), reader.deserialize(message))
+        started = time.perf_counter()
+        copied = (settings.view_topics if inputs == "views" else input_topics) + info_topics + gt_topics
+        with BagWriter(out_path, overwrite=overwrite) as writer:
+            for name in copied:
+                writer.add_topic(name, by_name[name].msgtype, qos=by_name[name].qos or (DEFAULT_QOS,))
+            if inputs == "images":
+                for name in view_topics:
+                    writer.add_topic(name, VIEW_TYPE)
+            writer.add_topic(FUSED_TOPIC, FUSED_TYPE)
+            writer.add_topic(MESH_TOPIC, MESH_TYPE)
+            writer.add_topic(MARKERS_TOPIC, MARKERS_TYPE)
+            sink = _BagSink(writer, result)
+            core = FusionCore(settings, pipeline, sink, result.stats, warn=lambda key, message: None,
+                              pose_body=lambda p: _pose(body_model, p),
+                              vertex_region=body_model.vertex_region.cpu().numpy(),
+                              parents=body_model.parents.cpu().numpy())
+            encoder_ = _ImageEncoder(encoder, encoder_seed, result.ground_truth, infos) if inputs == "images" else None
+            _run(reader, writer, core, sink, encoder_, dict(zip(input_topics, view_topics)), copied, progress)
+        result.wall_s = time.perf_counter() - started
+        result.bag_s = reader.duration_ns / 1e9
+        result.dropped = Counter(result.stats.drops) + Counter({f"sync_{k}": v for k, v in core.sync.drops.items()})
+    return result
+
+
+def _create_pipeline(params: Dict[str, Any]):
+    """The FusionPipeline the fusion node creates from the same parameters."""
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    values = {spec.name: spec.default for spec in FUSION_PARAMS}
+    values.update(params)
+    return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
+                                 body_model_path=values["body_model_path"] or None,
+                                 mode=values["fusion_mode"], device=values["device"])
+
+
+def _pose(body_model, params: SmplxParams):
+    out = run_body(body_model, [params])
+    return out.vertices[0].numpy(), out.joints[0].numpy()
+
+
+def _on_input(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: Optional[_ImageEncoder], topic: str,
+              message) -> None:
+    """One view (or image, through the encoder) into the core; InvalidInput for what cannot be used."""
+    try:
+        msg = reader.deserialize(message)
+    except BagError as exc:
+        raise InvalidInput(str(exc), "undecodable") from None
+    if encoder is None:
+        view = C.view_from_msg(msg)
+    else:
+        view = encoder.estimate(_namespace(message.topic), msg)
+        if view is None:
+            core.stats.drop("no_person")
+            return
+        writer.write_msg(topic, message.log_time_ns, C.view_to_msg(view))
+    core.on_view(topic, view, message.log_time_ns)
+
+
+def _run(reader: BagReader, writer: BagWriter, core: FusionCore, sink: _BagSink, encoder: Optional[_ImageEncoder],
+         view_topic_of: Dict[str, str], copied: List[str], progress: Optional[Callable[[int, int], None]]) -> None:
+    total = sum(t.count for t in reader.topics if t.name in copied)
+    handled = 0
+    for message in reader.messages(copied):
+        sink.now_ns = message.log_time_ns
+        writer.write(message.topic, message.log_time_ns, message.data)
+        topic = view_topic_of.get(message.topic)
+        if topic is not None:
+            try:
+                _on_input(reader, writer, core, encoder, topic, message)
+            except InvalidInput as exc:
+                core.reject(topic, exc)
+        core.tick(message.log_time_ns)
+        handled += 1
+        if progress is not None and handled % 64 == 0:
+            progress(64, total)
+    sink.now_ns += core.settings.max_wait_ns
+    core.tick(sink.now_ns)
+    if progress is not None:
+        progress(handled % 64, total)

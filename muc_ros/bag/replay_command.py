@@ -1,0 +1,93 @@
+"""`muc-ros replay`: run the pipeline offline over a bag and write the fused results to a new bag."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, Dict, List
+
+from muc_ros.bag.io import BagError
+
+
+def _parameter(text: str) -> tuple:
+    """'name:=value' -> (name, YAML-parsed value), like --ros-args -p."""
+    import yaml
+
+    name, sep, value = text.partition(":=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"got '{text}', expected name:=value, e.g. fusion_mode:=average")
+    return name, yaml.safe_load(value)
+
+
+def collect_params(args: argparse.Namespace) -> Dict[str, Any]:
+    from muc_ros.bag.replay import load_params_file
+
+    params: Dict[str, Any] = load_params_file(args.params_file) if args.params_file else {}
+    params.update(dict(args.param or []))
+    return params
+
+
+def summary_lines(result) -> List[str]:
+    lines = [
+        f"wrote {result.output}: {result.fused} fused bodies from {len(result.view_topics)} view topics "
+        f"({result.inputs}: {', '.join(result.view_topics)})",
+        f"speed: {result.bag_s:.2f} s of bag in {result.wall_s:.2f} s = {result.realtime_factor:.1f}x real time",
+    ]
+    counters = result.stats.counters
+    lines.append(f"sets fused: {counters.get('sets_fused', 0)}, partial: {counters.get('partial_sets', 0)}")
+    dropped = {k: v for k, v in sorted(result.dropped.items()) if v}
+    if dropped:
+        lines.append("dropped: " + ", ".join(f"{k} {v}" for k, v in dropped.items()))
+    return lines
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from muc_ros.bag.replay import replay_bag
+    from muc_ros.ros.params import ParameterError
+
+    try:
+        params = collect_params(args)
+        with tqdm(unit="msg", desc="replay", disable=args.quiet) as bar:
+            def progress(n: int, total: int) -> None:
+                bar.total = total
+                bar.update(n)
+
+            result = replay_bag(args.bag, args.out, params=params, inputs=args.inputs, encoder=args.encoder,
+                                encoder_seed=args.encoder_seed, overwrite=args.force, progress=progress)
+    except (BagError, ParameterError, ValueError) as exc:
+        print(f"muc-ros replay: {exc}; no output written", file=sys.stderr)
+        return 1
+    print("\n".join(summary_lines(result)))
+    if result.ground_truth:
+        from muc_ros.bag.metrics import metric_table
+
+        print("\n".join(metric_table(result.bodies, result.ground_truth, result.body_model)))
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "replay", help="run the pipeline offline over a bag (no DDS), write a new bag",
+        description="Run the fusion node's pipeline over a bag in log-time order, with the bag's time as the clock: "
+                    "ViewEstimate topics are fused directly; images go through an encoder first (--inputs). "
+                    "The output bag holds the inputs used plus /fused_body (muc_msgs/FusedBody), /mesh "
+                    "(muc_msgs/BodyMesh) and /markers (visualization_msgs/MarkerArray). With /ground_truth in the "
+                    "bag, the error of the fused bodies is printed.",
+        epilog="example: muc-ros replay sim_bag --out fused.mcap -p fusion_mode:=average")
+    p.add_argument("bag", help="input: rosbag2 directory or .mcap file")
+    p.add_argument("--out", required=True, help="output: a rosbag2 directory, or a single file ending in .mcap")
+    p.add_argument("--params-file", metavar="YAML",
+                   help="ROS 2 parameter file; the fusion_node (or /**) section is used, as by the live node")
+    p.add_argument("-p", "--param", action="append", type=_parameter, metavar="NAME:=VALUE",
+                   help="a fusion node parameter, e.g. -p fusion_mode:=jrn -p max_wait:=0.05 (repeatable)")
+    p.add_argument("--inputs", choices=("auto", "views", "images"), default="auto",
+                   help="fuse the bag's ViewEstimates ('views'), run the encoder on its images first ('images'), "
+                        "or 'auto': views when there are any (default)")
+    p.add_argument("--encoder", default="simulated", help="encoder backend for --inputs images (default simulated)")
+    p.add_argument("--encoder-seed", type=int, default=0,
+                   help="seed of the simulated encoder (use the bag's --seed to reproduce `muc-ros sim`)")
+    p.add_argument("--force", action="store_true", help="replace the output if it exists")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_replay)

@@ -1,0 +1,121 @@
+"""Benchmark of the "landmarks" encoder backend: per-image latency split into landmarks (MediaPipe),
+fitting (Levenberg-Marquardt on the skeleton, translation included) and message (boxes, tokens, ViewEstimate,
+muc_msgs message), on a rendered 480 x 640 image of the embedded body.
+
+Baselines measured in the same run: the fit against 100 Adam steps on the same cost (the "few
+optimiser steps" alternative), and the whole image against MediaPipe alone.
+"""
+
+from __future__ import annotations
+
+from typing import List
+
+import time
+
+import numpy as np
+import torch
+
+from muc_ros.bench import BenchRow, time_ms
+
+GROUP = "landmarks"
+ADAM_STEPS = 100
+
+
+def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
+    """Baseline: minimise the fitter's own cost with Adam over axis-angle parameters."""
+    from muc_ros.encoder.landmarks.fitting import FitState
+    from muc_ros.fusion.rotations import axis_angle_to_matrix
+
+    init = fitter.initial_state(target)
+    rot = torch.zeros(init.local_rotations.shape[0], 22, 3, requires_grad=True)
+    offset, log_scale, transl = (t.clone().requires_grad_(True) for t in (init.offset, init.log_scale, init.transl))
+    opt = torch.optim.Adam([rot, offset, log_scale, transl], lr=0.03)
+    for _ in range(steps):
+        state = FitState(init.local_rotations @ axis_angle_to_matrix(rot), offset, log_scale, transl)
+        residuals, _, _ = fitter.evaluate(state, target, jacobian=False)
+        loss = (residuals * residuals).sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return loss.detach()
+
+
+def _cpu_ms(fn, repeats: int) -> float:
+    """Median CPU time of fn() in ms (this process): what the work costs on a machine shared with others."""
+    fn()
+    samples = []
+    for _ in range(repeats):
+        start = time.process_time()
+        fn()
+        samples.append((time.process_time() - start) * 1e3)
+    return float(np.median(samples))
+
+
+def run(quick: bool) -> List[BenchRow]:
+    from muc_ros.bag.convert import view_to_msg
+    from muc_ros.body import load_body_model
+    from muc_ros.encoder.landmarks.detector import MediaPipePoseDetector
+    from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
+    from muc_ros.fusion.body_io import run_body
+    from muc_ros.sim.render import face_colours, render_view
+    from muc_ros.types import SmplxParams
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        repeats = 6 if quick else 50
+        model = load_body_model()
+        width, height = 480, 640
+        focal = 0.5 * width / np.tan(np.deg2rad(25.0))
+        k = np.array([[focal, 0, width / 2], [0, focal, height / 2], [0, 0, 1.0]])
+        pose = np.zeros((21, 3), np.float32)
+        pose[15], pose[16], pose[17] = (0, 0, -1.1), (0, 0, 1.1), (0, -0.8, 0)
+        rest = run_body(model, [SmplxParams()]).skinned_joints[0, 0].numpy()
+        params = SmplxParams(global_orient=np.array([np.pi, 0, 0], np.float32), body_pose=pose.reshape(63),
+                             transl=(np.array([0.0, 0.1, 3.2]) - rest).astype(np.float32))
+        mesh = run_body(model, [params]).vertices[0].numpy()
+        faces = model.faces.numpy()
+        image = render_view(mesh, faces, k, (width, height), face_colours(faces, model.vertex_region.numpy()))
+
+        detector = MediaPipePoseDetector(static_image_mode=False)
+        landmarks = detector.detect("cam0", image)
+        if landmarks is None:
+            raise RuntimeError("MediaPipe found no person in the benchmark image")
+        estimator = LandmarkEstimator(model, intrinsics={"cam0": (focal, focal, width / 2, height / 2)})
+        view = ViewInput(0, "cam0", "cam0_optical_frame", landmarks)
+        target = estimator.target([view])
+        fitter = estimator.fitter
+
+        t_landmarks = time_ms(lambda: detector.detect("cam0", image), repeats)
+        t_fit_cold = time_ms(lambda: fitter.fit(target), repeats)
+        cold = fitter.fit(target)
+        t_fit_warm = time_ms(lambda: fitter.fit(target, init=cold.state), repeats)
+        cpu_fit_cold = _cpu_ms(lambda: fitter.fit(target), repeats)
+        t_adam = time_ms(lambda: _adam_fit(fitter, target, ADAM_STEPS), 2 if quick else 10, warmup=1)
+        t_message = time_ms(lambda: view_to_msg(estimator.build(view, cold, 0, False)), repeats)
+        estimator.reset()
+        stamps = iter(range(1, 10**9))
+        t_total = time_ms(lambda: [view_to_msg(e) for e in estimator.estimate(
+            [ViewInput(next(stamps) * 33_000_000, "cam0", "f", detector.detect("cam0", image))])], repeats)
+        batch = [ViewInput(0, f"cam{i}", "f", landmarks) for i in range(4)]
+        cold_estimator = LandmarkEstimator(model, warm_start=False)
+        t_batch = time_ms(lambda: cold_estimator.estimate(batch), repeats)
+        detector.close()
+    finally:
+        torch.set_num_threads(threads)
+    note = "1 torch thread, CPU, 480x640 rendered image, MediaPipe tracking mode"
+    adam = f"Adam x{ADAM_STEPS}"
+    return [
+        BenchRow(GROUP, "landmarks (MediaPipe pose, per image)", t_landmarks, "ms", note=note),
+        BenchRow(GROUP, f"fitting, cold start ({fitter.iterations} LM iterations)", t_fit_cold, "ms", t_adam, adam,
+                 target="<= 20 ms", note=note),
+        BenchRow(GROUP, f"fitting, warm start ({fitter.warm_iterations} LM iterations)", t_fit_warm, "ms", t_adam, adam,
+                 target="<= 20 ms", note=note),
+        BenchRow(GROUP, "fitting, cold start, CPU time of this process", cpu_fit_cold, "ms", t_adam, adam,
+                 target="<= 20 ms", note=note + "; process_time, insensitive to other load"),
+        BenchRow(GROUP, "message (boxes, tokens, ViewEstimate, muc_msgs)", t_message, "ms", note=note),
+        BenchRow(GROUP, "total per image (video: tracking + warm fit)", t_total, "ms", t_landmarks, "MediaPipe alone",
+                 target="<= 80 ms", note=note),
+        BenchRow(GROUP, "4 views fitted in one batch (cold), per view", t_batch / 4, "ms", t_fit_cold + t_message,
+                 "1 view alone", note=note),
+    ]

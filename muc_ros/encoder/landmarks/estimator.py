@@ -1,0 +1,177 @@
+"""Everything after the detector: landmarks -> fitted SMPL-X body -> ViewEstimate, batched over views.
+
+Shared by the image backend (LandmarkEncoder) and the simulator's landmark view model, so the
+fusion checkpoint for this backend is trained on exactly the estimates the backend publishes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+import torch
+
+from muc_ros import __version__
+from muc_ros.encoder.landmarks.camera import assumed_camera, box_of
+from muc_ros.encoder.landmarks.detector import PoseLandmarks
+from muc_ros.encoder.landmarks.fitting import FitResult, FitState, FitTarget, PoseFitter
+from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
+from muc_ros.encoder.landmarks.tokens import HAND_LANDMARKS, TokenPacker, ViewFit
+from muc_ros.encoder.landmarks.topology import FACE_LANDMARKS, LANDMARK_FIT_WEIGHT, joint_evidence_matrix
+from muc_ros.sim.cameras import Camera
+from muc_ros.sim.views import virtual_camera
+from muc_ros.types import SmplxParams, ViewEstimate
+
+ENCODER_NAME = "landmarks"
+ENCODER_VERSION = f"blazepose-full+lm-fit-1/{__version__}"
+BODY_BOX_MARGIN = 1.2
+FACE_BOX_MARGIN = 1.5
+HAND_BOX_MARGIN = 2.0
+MIN_PLACEMENT_WEIGHT = 0.05  # a landmark counts towards placing the body from this fit weight x visibility
+
+
+@dataclass
+class ViewInput:
+    """One view to estimate: its stamp, camera id, optical frame and landmarks."""
+
+    stamp_ns: int
+    camera_id: str
+    frame_id: str
+    landmarks: PoseLandmarks
+
+
+class LandmarkEstimator:
+    """Fits the body to each view's landmarks and builds its ViewEstimate.
+
+    body_model: a muc_ros.body BodyModel (the fit uses its rest skeleton, betas 0).
+    intrinsics: {camera_id: (fx, fy, cx, cy)} pixels for cameras whose intrinsics are known; any
+    other camera gets square pixels, the principal point at the centre and `hfov_deg` across the width.
+    warm_start: start each camera's fit from its previous solution when that is at most
+    max_warm_gap_ns older and fitted well (RMS residual below max_warm_residual_m).
+    """
+
+    def __init__(self, body_model, intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,
+                 hfov_deg: float = 60.0, warm_start: bool = True, max_warm_gap_ns: int = 500_000_000,
+                 max_warm_residual_m: float = 0.25, iterations: int = 6, warm_iterations: int = 3):
+        self.skeleton = LandmarkSkeleton.from_body_model(body_model)
+        self.fitter = PoseFitter(self.skeleton, iterations=iterations, warm_iterations=warm_iterations)
+        self.num_betas = int(body_model.num_betas)
+        self.num_expression = int(body_model.num_expression)
+        self.intrinsics: Dict[str, Tuple[float, float, float, float]] = dict(intrinsics or {})
+        self.hfov_deg = hfov_deg
+        self.warm_start = warm_start
+        self.max_warm_gap_ns = max_warm_gap_ns
+        self.max_warm_residual_m = max_warm_residual_m
+        self._previous: Dict[str, Tuple[int, FitState]] = {}
+        self._evidence = joint_evidence_matrix()
+        self._tokens = TokenPacker()
+        self._root_rest = self.skeleton.rest_joints[0].numpy().astype(np.float64)
+
+    def camera_for(self, camera_id: str, width: int, height: int) -> Camera:
+        """The pinhole camera assumed for an image of this size."""
+        if camera_id not in self.intrinsics:
+            return assumed_camera(camera_id, width, height, self.hfov_deg)
+        fx, fy, cx, cy = (float(v) for v in self.intrinsics[camera_id])
+        return Camera(camera_id, int(width), int(height), fx, fy, cx, cy, np.eye(4))
+
+    def reset(self) -> None:
+        """Forget every camera's previous solution."""
+        self._previous.clear()
+
+    # ------------------------------------------------------------------ fit
+    def _warm_state(self, view: ViewInput) -> Optional[FitState]:
+        if not self.warm_start or view.camera_id not in self._previous:
+            return None
+        stamp, state = self._previous[view.camera_id]
+        return state if 0 < view.stamp_ns - stamp <= self.max_warm_gap_ns else None
+
+    def target(self, views: Sequence[ViewInput]) -> FitTarget:
+        """The fit's inputs for these views (rays through each view's assumed or given camera)."""
+        rays = []
+        for v in views:
+            cam = self.camera_for(v.camera_id, v.landmarks.width, v.landmarks.height)
+            rays.append((v.landmarks.image_xy - np.array([cam.cx, cam.cy])) / np.array([cam.fx, cam.fy]))
+
+        def stack(name: str) -> torch.Tensor:
+            return torch.as_tensor(np.stack([getattr(v.landmarks, name) for v in views]))
+
+        return self.fitter.target(stack("world"), torch.as_tensor(np.stack(rays), dtype=torch.float32),
+                                  stack("visibility"), stack("presence"))
+
+    def fit(self, views: Sequence[ViewInput]) -> List[Tuple[FitResult, int, bool]]:
+        """Fit all views (cold and warm starts as two batches). Per view: (batch result, row in
+        it, warm-started?)."""
+        target = self.target(views)
+        warm_states = [self._warm_state(v) for v in views]
+        out: List[Optional[Tuple[FitResult, int, bool]]] = [None] * len(views)
+        for warm in (False, True):
+            ids = [i for i, s in enumerate(warm_states) if (s is not None) == warm]
+            if not ids:
+                continue
+            init = FitState.cat([warm_states[i] for i in ids]) if warm else None
+            part = FitTarget(*(getattr(target, f.name)[ids] for f in fields(FitTarget)))
+            result = self.fitter.fit(part, init=init)
+            rms = result.residual_m.pow(2).mean(1).sqrt()
+            for row, i in enumerate(ids):
+                out[i] = (result, row, warm)
+                if self.warm_start and float(rms[row]) < self.max_warm_residual_m:
+                    self._previous[views[i].camera_id] = (views[i].stamp_ns, result.state.select(row))
+                else:
+                    self._previous.pop(views[i].camera_id, None)
+        return out
+
+    # ------------------------------------------------------------------ message
+    def build(self, view: ViewInput, result: FitResult, index: int, warm: bool) -> Optional[ViewEstimate]:
+        """The ViewEstimate of fitted view `index`, or None when too few landmarks lie in the image
+        to place the body."""
+        lm = view.landmarks
+        if int((LANDMARK_FIT_WEIGHT * lm.visibility * lm.presence >= MIN_PLACEMENT_WEIGHT).sum()) < 3:
+            return None
+        cam = self.camera_for(view.camera_id, lm.width, lm.height)
+        transl = result.transl[index].numpy()
+        root_camera = self._root_rest + transl
+        seen = lm.presence * (lm.visibility > 0.3)
+        body_box = box_of(lm.image_xy, lm.presence, lm.width, lm.height, BODY_BOX_MARGIN)
+        face_box = box_of(lm.image_xy[FACE_LANDMARKS], seen[FACE_LANDMARKS], lm.width, lm.height, FACE_BOX_MARGIN,
+                          square=True)
+        hand_boxes = np.stack([box_of(lm.image_xy[ids], seen[ids], lm.width, lm.height, HAND_BOX_MARGIN, square=True)
+                               for ids in HAND_LANDMARKS.values()])
+        fit = ViewFit(joints=result.joints[index].numpy(), model_landmarks=result.model_landmarks[index].numpy(),
+                      residual_m=result.residual_m[index].numpy(),
+                      scale=float(result.scale[index]), root_camera=root_camera, focal_px=cam.fx,
+                      body_box=body_box, hand_boxes=hand_boxes, warm=warm)
+        task, hand = self._tokens.pack(lm, fit)
+        params = SmplxParams(
+            global_orient=result.global_orient[index].numpy(),
+            body_pose=result.body_pose[index].numpy(),
+            betas=np.zeros(self.num_betas, np.float32),
+            expression=np.zeros(self.num_expression, np.float32),
+            transl=transl,
+        )
+        return ViewEstimate(
+            stamp_ns=int(view.stamp_ns),
+            camera_id=view.camera_id,
+            frame_id=view.frame_id,
+            params=params,
+            camera_estimate=virtual_camera(root_camera, body_box, cam),
+            task_tokens=task,
+            hand_tokens=hand,
+            body_box=body_box,
+            left_hand_box=hand_boxes[0],
+            right_hand_box=hand_boxes[1],
+            face_box=face_box,
+            image_width=lm.width,
+            image_height=lm.height,
+            joint_confidence=(self._evidence @ (lm.visibility * lm.presence)).astype(np.float32),
+            encoder_name=ENCODER_NAME,
+            encoder_version=ENCODER_VERSION,
+        )
+
+    def estimate(self, views: Sequence[ViewInput]) -> List[Optional[ViewEstimate]]:
+        """One ViewEstimate (or None, see build) per view, same order."""
+        if not views:
+            return []
+        views = [ViewInput(v.stamp_ns, v.camera_id, v.frame_id, v.landmarks.validated()) for v in views]
+        return [self.build(v, *fitted) for v, fitted in zip(views, self.fit(views))]
+

@@ -1,0 +1,110 @@
+"""What bag play and record share on the rclpy side: message classes by name, QoS both ways, signals."""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import threading
+from typing import Sequence, Type
+
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+from muc_ros.bag.typestore import normalise_type_name
+
+_INFINITE_NS = 2147483647 * 1_000_000_000 + 4294967295  # what rmw reports for "no limit"
+_INFINITE = QosTime(sec=2147483647, nsec=4294967295)
+
+
+def message_class(msgtype: str) -> Type:
+    """'pkg/msg/Type' -> the installed rclpy message class; ValueError naming what is missing."""
+    package, _, name = normalise_type_name(msgtype).split("/")
+    try:
+        module = importlib.import_module(f"{package}.msg")
+        return getattr(module, name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"message type {msgtype} is not installed for rclpy (no Python module {package}.msg "
+                         f"with {name}); install or build the package '{package}'") from None
+
+
+def _duration(t: QosTime) -> Duration:
+    ns = t.sec * 1_000_000_000 + t.nsec
+    return Duration(nanoseconds=0 if ns >= _INFINITE_NS else ns)
+
+
+def publisher_qos(profiles: Sequence[Qos], default_depth: int = 10) -> QoSProfile:
+    """The QoS to replay a topic with: the recorded offered profiles' common denominator.
+
+    Reliable unless some recorded publisher was best effort; transient-local only if every one was.
+    """
+    reliable = not profiles or all(p.reliability == QosReliability.RELIABLE for p in profiles)
+    latched = bool(profiles) and all(p.durability == QosDurability.TRANSIENT_LOCAL for p in profiles)
+    depth = max([p.depth for p in profiles if p.depth > 0] or [default_depth])
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def subscription_qos(offered: Sequence[QoSProfile], depth: int = 100) -> QoSProfile:
+    """What a recorder subscribes with so it matches every publisher (rosbag2's adaptive QoS)."""
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _qos_time(d: Duration) -> QosTime:
+    ns = int(d.nanoseconds)
+    if ns <= 0 or ns >= _INFINITE_NS:
+        return _INFINITE
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return QosTime(sec=sec, nsec=nsec)
+
+
+def _enum(target, policy, default):
+    """rclpy policy enum -> the rosbags enum member of the same name (rosbags' default otherwise)."""
+    name = getattr(policy, "name", "").upper()
+    return target.__members__.get(name, default)
+
+
+def bag_qos(profile: QoSProfile) -> Qos:
+    """An rclpy QoSProfile (e.g. a publisher's, from get_publishers_info_by_topic) -> rosbag2 Qos."""
+    return Qos(
+        history=_enum(QosHistory, profile.history, QosHistory.UNKNOWN),
+        depth=int(profile.depth),
+        reliability=_enum(QosReliability, profile.reliability, QosReliability.UNKNOWN),
+        durability=_enum(QosDurability, profile.durability, QosDurability.UNKNOWN),
+        deadline=_qos_time(profile.deadline),
+        lifespan=_qos_time(profile.lifespan),
+        liveliness=_enum(QosLiveliness, profile.liveliness, QosLiveliness.UNKNOWN),
+        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+class StopFlag:
+    """Set by SIGINT / SIGTERM (handlers installed while in a `with` block), so loops end cleanly."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self._old = {}
+
+    def __enter__(self) -> "StopFlag":
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, lambda *_: self.event.set())
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+    @property
+    def stopped(self) -> bool:
+        return self.event.is_set()
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep up to `seconds`; True when stopped meanwhile."""
+        return self.event.wait(max(0.0, seconds))
+

@@ -1,0 +1,141 @@
+"""Encoder node: one camera's `image` -> `view_estimate` (muc_msgs/ViewEstimate, the image's header).
+
+    ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 -p camera_id:=cam0 -p backend:=simulated
+
+With the simulated backend it also subscribes `ground_truth` (muc_msgs/BodyGroundTruth) and pairs
+it with the images by stamp. With box_source 'topic' it subscribes `person_box`
+(geometry_msgs/PolygonStamped: points[0] = min corner, points[1] = max corner, pixels).
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Dict, Optional, Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PolygonStamped
+from muc_msgs.msg import BodyGroundTruth as BodyGroundTruthMsg
+from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import Image
+
+from muc_ros.encoder.base import EncoderBackend, create_backend
+from muc_ros.ros import convert
+from muc_ros.ros.diagnostics import NodeStats, ThrottledLog
+from muc_ros.ros.encoder_core import EncoderCore
+from muc_ros.ros.node_params import declare, qos
+from muc_ros.ros.params import ENCODER_PARAMS, ParameterError, validate
+from muc_ros.ros.spin import run_nodes
+from muc_ros.types import InvalidInput
+
+GROUND_TRUTH_BACKENDS = ("simulated",)
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+#: encoder parameter -> (backend keyword, value meaning "the backend's default")
+BACKEND_OPTIONS = {"checkpoint": ("checkpoint", ""), "device": ("device", "cpu"),
+                   "box_source": ("boxes", "full_frame"), "body_model_path": ("body_model_path", "")}
+
+
+def backend_from_params(values: Dict[str, Any], boxes: Any) -> EncoderBackend:
+    """create_backend(values['backend']) with the options set away from their defaults.
+
+    An option the backend does not take is a configuration error naming the parameter, never
+    silently ignored.
+    """
+    options = {}
+    for param, (keyword, default) in BACKEND_OPTIONS.items():
+        if values[param] != default:
+            options[keyword] = boxes if param == "box_source" else values[param]
+    try:
+        return create_backend(values["backend"], **options)
+    except TypeError as exc:
+        for param, (keyword, default) in BACKEND_OPTIONS.items():
+            if f"unexpected keyword argument '{keyword}'" in str(exc):
+                allowed = f"{default!r} with backend '{values['backend']}' (it has no {keyword} option)"
+                raise ParameterError(param, values[param], allowed) from exc
+        raise
+
+
+class EncoderNode(Node):
+    """One camera's encoder node. backend: injected in tests, else made from the parameters."""
+
+    def __init__(self, backend: Optional[EncoderBackend] = None, **node_kwargs):
+        super().__init__("encoder_node", **node_kwargs)
+        values = validate(ENCODER_PARAMS, declare(self, ENCODER_PARAMS))
+        self._boxes = None
+        if values["box_source"] == "topic":
+            from muc_ros.encoder.boxes import TopicBoxes
+
+            self._boxes = TopicBoxes()
+        if backend is None:
+            backend = backend_from_params(values, self._boxes or "full_frame")
+        self.backend = backend
+        self.camera_id = values["camera_id"]
+        warn = ThrottledLog(self.get_logger().warning, period_s=5.0)
+        self.stats = NodeStats(self.get_fully_qualified_name())
+        self.core = EncoderCore(self.camera_id, backend, self.stats, warn,
+                                needs_ground_truth=values["backend"] in GROUND_TRUTH_BACKENDS,
+                                queue=values["ground_truth_queue"])
+        out_qos = qos(values, "qos")
+        self._pub = self.create_publisher(ViewEstimateMsg, "view_estimate", out_qos)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Image, "image", self._on_image, qos(values, "image_qos"))
+        if self.core.needs_ground_truth:
+            self.create_subscription(BodyGroundTruthMsg, "ground_truth", self._on_ground_truth, out_qos)
+        if self._boxes is not None:
+            self.create_subscription(PolygonStamped, "person_box", self._on_box, QoSProfile(depth=10))
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        self.get_logger().info(f"camera '{self.camera_id}': encoder '{values['backend']}' on {values['device']}")
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _publish(self, views) -> None:
+        for view in views:
+            self._pub.publish(convert.to_cdr(view))
+
+    def _on_image(self, msg: Image) -> None:
+        try:
+            pixels = convert.image_from_msg(msg)
+        except InvalidInput as exc:
+            self.core.reject("image", exc)
+            return
+        self._publish(self.core.on_image(convert.stamp_to_ns(msg.header.stamp), msg.header.frame_id, pixels,
+                                         self._now_ns()))
+
+    def _on_ground_truth(self, msg: BodyGroundTruthMsg) -> None:
+        try:
+            truth = convert.ground_truth_from_msg(msg)
+        except InvalidInput as exc:
+            self.core.reject("ground_truth", exc)
+            return
+        self._publish(self.core.on_ground_truth(truth, self._now_ns()))
+
+    def _on_box(self, msg: PolygonStamped) -> None:
+        points = msg.polygon.points
+        try:
+            if len(points) != 2:
+                raise InvalidInput(f"person_box: got {len(points)} points, expected 2 (min and max corner)", "bad_box")
+            self._boxes.update(self.camera_id, convert.stamp_to_ns(msg.header.stamp),
+                               [points[0].x, points[0].y, points[1].x, points[1].y])
+        except InvalidInput as exc:
+            self.core.reject("person_box", exc)
+
+    def _publish_diagnostics(self) -> None:
+        now = self.get_clock().now()
+        self._pub_diag.publish(convert.diagnostics_msg(self.stats.report(now.nanoseconds), now.to_msg()))
+
+    def destroy_node(self) -> None:
+        self.backend.close()
+        super().destroy_node()
+
+
+def main(args: Optional[Sequence[str]] = None) -> int:
+    """Console entry point (`encoder_node`, `ros2 run muc_ros encoder_node`)."""
+    return run_nodes(lambda: [EncoderNode()], args, "encoder_node")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,118 @@
+"""Fusion node: N ViewEstimate topics -> fused_body, mesh, markers, /diagnostics.
+
+    ros2 run muc_ros fusion_node --ros-args --params-file config/muc.yaml
+    fusion_node --ros-args -p view_topics:="[cam0/view_estimate, cam1/view_estimate]"
+
+A thin adapter around muc_ros.ros.fusion_core.FusionCore: parameters in, messages converted at
+the edge, outputs published as CDR bytes. See config/muc.yaml for every parameter.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from muc_msgs.msg import BodyMesh as BodyMeshMsg
+from muc_msgs.msg import FusedBody as FusedBodyMsg
+from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from muc_ros.ros import convert
+from muc_ros.ros.diagnostics import NodeStats, ThrottledLog
+from muc_ros.ros.fusion_core import FusionCore, FusionSettings, PoseBody
+from muc_ros.ros.node_params import declare, qos
+from muc_ros.ros.params import FUSION_PARAMS, validate_fusion
+from muc_ros.ros.spin import run_nodes
+from muc_ros.types import BodyMesh, FusedBody, InvalidInput, SmplxParams
+
+TICK_PERIOD_S = 0.01  # how often silent cameras are checked for (partial sets), seconds
+
+
+def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:
+    """(pose_body, vertex_region (V,), parents (J,)) of a muc_ros.body BodyModel."""
+    from muc_ros.fusion.body_io import run_body
+
+    def pose_body(params: SmplxParams):
+        out = run_body(model, [params])
+        return out.vertices[0].numpy(), out.joints[0].numpy()
+
+    return pose_body, model.vertex_region.numpy(), model.parents.numpy()
+
+
+def create_pipeline(values: Dict[str, Any]):
+    """The FusionPipeline the parameters ask for (checkpoint / body model '' = shipped defaults)."""
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
+                                 body_model_path=values["body_model_path"] or None,
+                                 mode=values["fusion_mode"], device=values["device"])
+
+
+class FusionNode(Node):
+    """The fusion node. pipeline / body_model: injected in tests, else built from the parameters."""
+
+    def __init__(self, pipeline: Any = None, body_model: Any = None, **node_kwargs):
+        super().__init__("fusion_node", **node_kwargs)
+        values = validate_fusion(declare(self, FUSION_PARAMS))
+        if pipeline is None:
+            pipeline = create_pipeline(values)
+        if body_model is None:
+            body_model = getattr(pipeline, "body_model", None)
+        if body_model is None:
+            from muc_ros.body import load_body_model
+
+            body_model = load_body_model(path=values["body_model_path"] or None)
+        pose_body, region, parents = body_model_info(body_model)
+        out_qos = qos(values, "qos")
+        self._pub_body = self.create_publisher(FusedBodyMsg, "fused_body", out_qos)
+        self._pub_mesh = self.create_publisher(BodyMeshMsg, "mesh", out_qos)
+        self._pub_markers = self.create_publisher(MarkerArray, "markers", out_qos)
+        self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        warn = ThrottledLog(self.get_logger().warning, period_s=5.0)
+        self.core = FusionCore(FusionSettings.from_params(values), pipeline, self,
+                               NodeStats(self.get_fully_qualified_name()), warn, pose_body=pose_body,
+                               vertex_region=region, parents=parents)
+        for topic in values["view_topics"]:
+            self.create_subscription(ViewEstimateMsg, topic, lambda msg, t=topic: self._on_view(t, msg), out_qos)
+        self.create_timer(TICK_PERIOD_S, lambda: self.core.tick(self._now_ns()))
+        self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
+        self.get_logger().info(
+            f"fusing {len(values['view_topics'])} views ({', '.join(values['view_topics'])}), mode "
+            f"{values['fusion_mode']}, min_views {values['min_views']}, slop {values['slop']} s")
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _on_view(self, topic: str, msg: ViewEstimateMsg) -> None:
+        try:
+            view = convert.view_from_msg(msg)
+        except InvalidInput as exc:
+            self.core.reject(topic, exc)
+            return
+        self.core.on_view(topic, view, self._now_ns())
+
+    # FusionSink: the core's outputs, published as serialised CDR
+    def fused_body(self, body: FusedBody) -> None:
+        self._pub_body.publish(convert.to_cdr(body))
+
+    def mesh(self, mesh: BodyMesh) -> None:
+        self._pub_mesh.publish(convert.to_cdr(mesh))
+
+    def markers(self, cdr: bytes) -> None:
+        self._pub_markers.publish(cdr)
+
+    def _publish_diagnostics(self) -> None:
+        now = self.get_clock().now()
+        self._pub_diag.publish(convert.diagnostics_msg(self.core.report(now.nanoseconds), now.to_msg()))
+
+
+def main(args: Optional[Sequence[str]] = None) -> int:
+    """Console entry point (`fusion_node`, `ros2 run muc_ros fusion_node`)."""
+    return run_nodes(lambda: [FusionNode()], args, "fusion_node")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""Start nodes, spin them, stop cleanly on Ctrl-C / SIGTERM; refuse bad configuration with exit code 2."""
+
+from __future__ import annotations
+
+import sys
+from typing import Callable, List, Optional, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+
+from muc_ros.encoder.base import EncoderUnavailable
+
+EXIT_BAD_CONFIG = 2
+#: what a node raises at start for a configuration it cannot run (parameters, model files, backends)
+CONFIG_ERRORS = (ValueError, EncoderUnavailable, FileNotFoundError)
+
+
+def run_nodes(make_nodes: Callable[[], List[Node]], args: Optional[Sequence[str]], prog: str) -> int:
+    """rclpy.init(args), make the nodes, spin them until shutdown; returns the exit status.
+
+    Each node's callbacks run one at a time (its default callback group); different nodes run in
+    parallel threads, so a slow encoder does not hold up the fusion node in the same process.
+    """
+    rclpy.init(args=list(args) if args is not None else None)
+    nodes: List[Node] = []
+    try:
+        try:
+            nodes = make_nodes()
+        except CONFIG_ERRORS as exc:
+            if not rclpy.ok():
+                return 0  # stopped during start-up; the error is a consequence
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return EXIT_BAD_CONFIG
+        if not rclpy.ok():
+            return 0  # Ctrl-C / SIGTERM while the nodes were starting
+        executor = MultiThreadedExecutor(num_threads=len(nodes) + 1)
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # Ctrl-C / SIGTERM arrived while starting: rclpy is shutting down, as asked
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0

@@ -1,0 +1,13 @@
+"""Synthetic multi-view scenes and the simulated single-view encoder's error model (no rclpy).
+
+    cameras.py      pinhole cameras, random rigs (2-8 m, varied height / tilt, close-ups)
+    poses.py        random poses inside joint limits, shapes, expressions, smooth motion
+    scene.py        world <-> camera-frame parameters, BodyGroundTruth, motion sequences
+    occlusion.py    geometric self-occlusion of joints (capsule body model, ray tests)
+    observation.py  what a camera sees: projections, occlusion, apparent sizes, facing
+    noise.py        the noise model: per-view, per-joint error levels from what is seen
+    tokens.py       the encoder's tokens: noisy image-observable cues in a feature code
+    views.py        one camera's ViewEstimate (params, camera estimate, tokens, boxes)
+    dataset.py      independent multi-view samples for training and evaluation
+    render.py       shaded mesh images for synthetic bags
+"""

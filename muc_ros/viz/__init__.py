@@ -1,0 +1,1 @@
+"""Visualisation helpers without rclpy: RViz marker geometry and its CDR serialisation."""

@@ -1,0 +1,110 @@
+"""RViz marker geometry of a body, in numpy (no rclpy): mesh, joints, skeleton.
+
+A MarkerSpec holds exactly the visualization_msgs/Marker fields a body needs; muc_ros.viz.cdr
+serialises a list of them as a MarkerArray without building one Python object per point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+
+# visualization_msgs/Marker constants
+LINE_LIST = 5
+SPHERE_LIST = 7
+TRIANGLE_LIST = 11
+ADD = 0
+
+# RGBA per body region (muc_ros.body REGION_*: 0 body, 1 left hand, 2 right hand, 3 face)
+REGION_COLORS = np.array([
+    [0.55, 0.68, 0.85, 1.0],
+    [0.40, 0.80, 0.45, 1.0],
+    [0.95, 0.60, 0.25, 1.0],
+    [0.95, 0.80, 0.70, 1.0],
+], np.float32)
+JOINT_COLOR = (0.9, 0.2, 0.2, 1.0)
+BONE_COLOR = (1.0, 1.0, 1.0, 1.0)
+
+
+@dataclass
+class MarkerSpec:
+    """One visualization_msgs/Marker (identity pose, no texture, no text, no mesh resource).
+
+    points (N, 3) float64 metres in frame_id; colors (N, 4) float32 RGBA in [0, 1] or (0, 4);
+    scale (3,) metres (1, 1, 1 for TRIANGLE_LIST; line width in x for LINE_LIST; diameter for spheres).
+    """
+
+    ns: str
+    id: int
+    type: int
+    frame_id: str
+    stamp_ns: int
+    scale: tuple
+    color: tuple
+    points: np.ndarray
+    colors: np.ndarray = field(default_factory=lambda: np.zeros((0, 4), np.float32))
+    action: int = ADD
+    lifetime_ns: int = 0
+    frame_locked: bool = False
+
+
+def mesh_marker(vertices: np.ndarray, faces: np.ndarray, frame_id: str, stamp_ns: int,
+                vertex_region: Optional[np.ndarray] = None, face_stride: int = 1, ns: str = "body") -> MarkerSpec:
+    """TRIANGLE_LIST of a mesh: vertices (V, 3) metres, faces (F, 3) indices, every face_stride-th face.
+
+    vertex_region (V,) ints pick per-vertex colours from REGION_COLORS (None: all body colour).
+    """
+    if face_stride < 1:
+        raise ValueError(f"face_stride: got {face_stride}, expected >= 1")
+    vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
+    corners = np.asarray(faces, np.int64).reshape(-1, 3)[::face_stride].reshape(-1)
+    if corners.size and (corners.min() < 0 or corners.max() >= len(vertices)):
+        raise ValueError(f"faces index vertices 0..{corners.max()}, but there are {len(vertices)} vertices")
+    if vertex_region is None:
+        colors = np.broadcast_to(REGION_COLORS[0], (corners.size, 4))
+    else:
+        region = np.clip(np.asarray(vertex_region, np.int64).reshape(-1), 0, len(REGION_COLORS) - 1)
+        colors = REGION_COLORS[region[corners]]
+    return MarkerSpec(ns=ns, id=0, type=TRIANGLE_LIST, frame_id=frame_id, stamp_ns=stamp_ns, scale=(1.0, 1.0, 1.0),
+                      color=tuple(REGION_COLORS[0].tolist()), points=vertices[corners],
+                      colors=np.ascontiguousarray(colors, np.float32))
+
+
+def joints_marker(joints: np.ndarray, frame_id: str, stamp_ns: int, diameter: float = 0.03,
+                  ns: str = "body") -> MarkerSpec:
+    """SPHERE_LIST with one sphere per joint: joints (J, 3) metres."""
+    return MarkerSpec(ns=ns, id=1, type=SPHERE_LIST, frame_id=frame_id, stamp_ns=stamp_ns,
+                      scale=(diameter, diameter, diameter), color=JOINT_COLOR,
+                      points=np.asarray(joints, np.float64).reshape(-1, 3))
+
+
+def skeleton_marker(joints: np.ndarray, parents: np.ndarray, frame_id: str, stamp_ns: int, width: float = 0.01,
+                    ns: str = "body") -> MarkerSpec:
+    """LINE_LIST of the bones: joints (J, 3) metres, parents (J,) parent index, -1 for the root."""
+    joints = np.asarray(joints, np.float64).reshape(-1, 3)
+    parents = np.asarray(parents, np.int64).reshape(-1)
+    if len(parents) > len(joints):
+        raise ValueError(f"{len(parents)} parents for {len(joints)} joints")
+    child = np.nonzero(parents >= 0)[0]
+    pairs = np.stack([parents[child], child], 1).reshape(-1)
+    return MarkerSpec(ns=ns, id=2, type=LINE_LIST, frame_id=frame_id, stamp_ns=stamp_ns, scale=(width, 0.0, 0.0),
+                      color=BONE_COLOR, points=joints[pairs])
+
+
+def body_markers(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, frame_id: str, stamp_ns: int,
+                 parents: Optional[np.ndarray] = None, vertex_region: Optional[np.ndarray] = None,
+                 face_stride: int = 1) -> List[MarkerSpec]:
+    """Mesh, joint spheres and (when parents are known) skeleton of one body.
+
+    joints (J, 3): the first len(parents) rows are the kinematic-tree joints; spheres are drawn for
+    those (all J when parents is None).
+    """
+    joints = np.asarray(joints, np.float64).reshape(-1, 3)
+    tree = joints if parents is None else joints[: len(parents)]
+    markers = [mesh_marker(vertices, faces, frame_id, stamp_ns, vertex_region, face_stride),
+               joints_marker(tree, frame_id, stamp_ns)]
+    if parents is not None:
+        markers.append(skeleton_marker(tree, parents, frame_id, stamp_ns))
+    return markers

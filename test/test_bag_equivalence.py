@@ -1,0 +1,101 @@
+"""Live == offline: `bag play` into a real fusion_node process with `bag record` of its output gives the
+same fused sets and parameters (within 1e-5) as `muc-ros replay` of the same bag."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from muc_ros.bag import convert as C
+from muc_ros.bag.io import BagReader
+from muc_ros.bag.replay import replay_bag
+from muc_ros.bag.sim_bag import write_sim_bag
+
+pytestmark = pytest.mark.graph
+
+CAMERAS = ("cam0", "cam1", "cam2")
+
+
+@pytest.fixture
+def params(tmp_path) -> dict:
+    """The same parameters for the live node and the replay: JRN + SRN with a seeded checkpoint.
+
+    max_wait is generous so that a slow machine does not turn a late view into a partial set live
+    but not offline.
+    """
+    import torch
+
+    from muc_ros.fusion.model import ModelConfig, MucFusion, save_checkpoint
+
+    torch.manual_seed(0)
+    checkpoint = tmp_path / "fusion.pt"
+    save_checkpoint(str(checkpoint), MucFusion(ModelConfig()), {"note": "equivalence test"}, "done", 0)
+    return {"fusion_mode": "jrn+srn", "fusion_checkpoint": str(checkpoint), "max_wait": 1.0,
+            "view_topics": [f"{c}/view_estimate" for c in CAMERAS]}
+
+
+def _ros_args(params: dict) -> list:
+    args = ["--ros-args"]
+    for name, value in params.items():
+        text = "[" + ", ".join(value) + "]" if isinstance(value, list) else str(value)
+        args += ["-p", f"{name}:={text}"]
+    return args
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate(timeout=10)
+    return out or ""
+
+
+def _bodies(path):
+    with BagReader(path) as r:
+        return [C.fused_from_msg(r.deserialize(m)) for m in r.messages(["/fused_body"])]
+
+
+def test_bag_play_into_live_node_equals_offline_replay(tmp_path, ros_domain_env, params):
+    bag = tmp_path / "sim.mcap"
+    write_sim_bag(bag, num_cameras=len(CAMERAS), seconds=1.0, fps=10, seed=4, images=False)
+    offline = _bodies(replay_bag(bag, tmp_path / "offline.mcap", params=params).output)
+    assert len(offline) == 10
+
+    env = ros_domain_env
+    node = subprocess.Popen([sys.executable, "-m", "muc_ros.ros.fusion_node"] + _ros_args(params), env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    recorder = subprocess.Popen([sys.executable, "-m", "muc_ros.cli", "bag", "record", "/fused_body", "-o",
+                                 str(tmp_path / "live"), "--max-messages", str(len(offline)), "--quiet"],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    logs = {}
+    try:
+        player = subprocess.run([sys.executable, "-m", "muc_ros.cli", "bag", "play", str(bag), "--quiet",
+                                 "--topics", *[f"/{c}/view_estimate" for c in CAMERAS],
+                                 "--wait-for-subscribers", "60", "--delay", "2"],
+                                env=env, capture_output=True, text=True, timeout=120)
+        assert player.returncode == 0, player.stdout + player.stderr
+        try:
+            recorder.wait(timeout=30)  # it stops by itself after len(offline) messages
+        except subprocess.TimeoutExpired:
+            pass
+    finally:
+        logs["recorder"] = _stop(recorder)
+        logs["node"] = _stop(node)
+    assert recorder.returncode == 0, logs
+    live = _bodies(tmp_path / "live")
+    assert [b.stamp_ns for b in live] == [b.stamp_ns for b in offline], logs
+    for a, b in zip(live, offline):
+        assert a.camera_ids == b.camera_ids and a.view_stamps_ns == b.view_stamps_ns
+        assert a.reference_camera_id == b.reference_camera_id and a.frame_id == b.frame_id
+        for name in C.SMPLX_FIELDS:
+            np.testing.assert_allclose(getattr(a.params, name), getattr(b.params, name), atol=1e-5, err_msg=name)
+        np.testing.assert_allclose(a.joint_weights, b.joint_weights, atol=1e-5)
+        np.testing.assert_allclose(a.betas_weights, b.betas_weights, atol=1e-5)
+        assert a.fusion_mode == b.fusion_mode == "jrn+srn"

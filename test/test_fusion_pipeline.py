@@ -1,0 +1,111 @@
+"""FusionPipeline: any number of views, bad views masked and reported, checkpoints checked."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from muc_ros.body import load_body_model
+from muc_ros.fusion.model import DEFAULT_CHECKPOINT, CheckpointError, ModelConfig, MucFusion, save_checkpoint
+from muc_ros.fusion.pipeline import FusionPipeline
+from muc_ros.sim.dataset import generate_samples
+from muc_ros.sim.tokens import token_shapes
+from muc_ros.types import InvalidInput
+
+
+@pytest.fixture(scope="module")
+def body():
+    return load_body_model()
+
+
+@pytest.fixture(scope="module")
+def views(body):
+    return next(generate_samples(body, 1, 4, seed=21)).views
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory):
+    torch.manual_seed(0)
+    path = str(tmp_path_factory.mktemp("ckpt") / "fusion.pt")
+    save_checkpoint(path, MucFusion(ModelConfig()), {"note": "test"}, "done", 0)
+    return path
+
+
+@pytest.fixture(scope="module")
+def pipe(body, checkpoint):
+    return FusionPipeline.create(checkpoint=checkpoint, body_model=body, encoder_token_shapes=token_shapes())
+
+
+def test_fuses_four_views_with_normalised_weights(pipe, views, body):
+    out = pipe.fuse(views, "cam2", 123)
+    fb = out.body
+    assert fb.stamp_ns == 123 and fb.reference_camera_id == "cam2" and fb.frame_id == views[2].frame_id
+    assert fb.camera_ids == ["cam0", "cam1", "cam2", "cam3"] and fb.fusion_mode == "jrn+srn"
+    assert fb.joint_weights.shape == (4, 52) and np.allclose(fb.joint_weights.sum(0), 1.0, atol=1e-5)
+    assert fb.betas_weights.shape == (4, 10) and np.allclose(fb.betas_weights.sum(0), 1.0, atol=1e-5)
+    assert np.allclose(fb.params.global_orient, views[2].params.global_orient)
+    assert np.allclose(fb.params.transl, views[2].params.transl)
+    betas = np.stack([v.params.betas for v in views])
+    assert np.all(fb.params.betas <= betas.max(0) + 1e-5) and np.all(fb.params.betas >= betas.min(0) - 1e-5)
+    assert out.vertices.shape == (body.num_vertices, 3) and out.faces.shape[1] == 3 and not out.masked
+    assert fb.latency_ms > 0
+
+
+def test_one_view_is_returned_as_it_is(pipe, views):
+    out = pipe.fuse(views[1:2], "cam1", 5)
+    p, v = out.body.params, views[1].params
+    for name in ("body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "betas", "expression"):
+        assert np.array_equal(getattr(p, name), getattr(v, name)), name
+
+
+@pytest.mark.parametrize("mode", ["average", "jrn", "jrn+srn"])
+def test_nan_views_are_masked_and_reported(body, checkpoint, views, mode):
+    pipe = FusionPipeline.create(checkpoint=checkpoint, body_model=body, mode=mode)
+    bad = dataclasses.replace(views[0], params=dataclasses.replace(views[0].params, body_pose=np.full(63, np.nan, np.float32)))
+    inf = dataclasses.replace(views[3], task_tokens=np.full_like(views[3].task_tokens, np.inf))
+    out = pipe.fuse([bad, views[1], views[2], inf], "cam0", 9)
+    assert out.masked == {"cam0": "not_finite", "cam3": "not_finite"}
+    assert out.body.camera_ids == ["cam1", "cam2"]
+    assert out.body.reference_camera_id == "cam1"  # the reference was masked: first valid view by id
+    assert np.all(np.isfinite(out.vertices))
+    with pytest.raises(InvalidInput, match="no valid view") as info:
+        pipe.fuse([bad], "cam0", 9)
+    assert info.value.reason == "no_valid_view"
+    with pytest.raises(InvalidInput):
+        pipe.fuse([], "cam0", 9)
+
+
+def test_average_mode_is_the_plain_mean(body, views):
+    pipe = FusionPipeline.create(mode="average", body_model=body)
+    out = pipe.fuse(views[:3], "cam0", 1)
+    assert np.allclose(out.body.params.betas, np.mean([v.params.betas for v in views[:3]], 0), atol=1e-6)
+    assert np.allclose(out.body.params.body_pose, np.mean([v.params.body_pose for v in views[:3]], 0), atol=1e-6)
+    assert pipe.expected_token_shapes == {}
+
+
+def test_wrong_token_sizes_are_refused_with_both_sizes(body, checkpoint, views, pipe):
+    with pytest.raises(CheckpointError, match=r"\(31, 32\).*\(31, 768\)"):
+        FusionPipeline.create(checkpoint=checkpoint, body_model=body,
+                              encoder_token_shapes={"task_tokens": (31, 768), "hand_tokens": (2, 768)})
+    odd = dataclasses.replace(views[1], task_tokens=np.zeros((31, 768), np.float32))
+    out = pipe.fuse([views[0], odd], "cam0", 2)
+    assert out.masked == {"cam1": "token_shape"}
+
+
+def test_unreadable_checkpoints_are_refused(tmp_path, body):
+    bad = tmp_path / "x.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="x.pt"):
+        FusionPipeline.create(checkpoint=str(bad), body_model=body)
+    torch.save({"format": "something/else"}, bad)
+    with pytest.raises(CheckpointError, match="not a muc_ros fusion checkpoint"):
+        FusionPipeline.create(checkpoint=str(bad), body_model=body)
+    with pytest.raises(CheckpointError, match="not found"):
+        FusionPipeline.create(checkpoint=str(tmp_path / "missing.pt"), body_model=body)
+
+
+def test_the_shipped_checkpoint_fits_the_simulated_encoder(body):
+    pipe = FusionPipeline.create(body_model=body, encoder_token_shapes=token_shapes(), encoder_name="simulated")
+    assert pipe.checkpoint_path == DEFAULT_CHECKPOINT
+    assert pipe.expected_token_shapes == token_shapes()

@@ -1,0 +1,64 @@
+"""Training: the loop learns (loss goes down), checkpoints carry config + version, resume continues."""
+
+import pytest
+import torch
+import yaml
+
+from muc_ros import __version__
+from muc_ros.body import load_body_model
+from muc_ros.fusion.config import load_train_config, parse_train_config
+from muc_ros.fusion.model import load_model, read_checkpoint
+from muc_ros.fusion.train import Trainer, random_view_subsets
+
+
+def _config(tmp_path, **stages):
+    return parse_train_config({
+        "seed": 3, "output": str(tmp_path / "run"), "threads": 1,
+        "data": {"train_samples": 64, "val_samples": 8, "num_cameras": 3, "seed": 5, "cache": str(tmp_path / "cache")},
+        "jrn": {"epochs": 3, "batch_size": 16, "lr": 1e-3, **stages.get("jrn", {})},
+        "srn": {"epochs": 2, "batch_size": 16, "lr": 1e-3, "samples": 32, **stages.get("srn", {})},
+    })
+
+
+def test_training_lowers_the_losses_and_writes_checkpoints(tmp_path):
+    body = load_body_model()
+    trainer = Trainer(_config(tmp_path), body_model=body, progress=False)
+    final = trainer.run()
+    h = trainer.history
+    assert h["jrn_3"]["train_total"] < h["jrn_1"]["train_total"]
+    assert h["srn_2"]["train_total"] < h["srn_1"]["train_total"]
+    blob = read_checkpoint(final)
+    assert blob["muc_ros_version"] == __version__ and blob["stage"] == "done"
+    assert blob["train_config"]["data"]["train_samples"] == 64 and "optimizer" not in blob
+    last = read_checkpoint(str(tmp_path / "run" / "last.pt"))
+    assert last["stage"] == "srn" and last["epoch"] == 2 and "optimizer" in last
+    model, _ = load_model(final, {"task_tokens": (31, 32), "hand_tokens": (2, 32)})
+    assert not model.training
+    # resume: one more SRN epoch continues from last.pt, the JRN stage is not repeated
+    resumed = Trainer(_config(tmp_path, srn={"epochs": 3}), body_model=body, progress=False)
+    resumed.run(resume=True)
+    assert "srn_3" in resumed.history and resumed.history["jrn_1"] == h["jrn_1"]
+    assert read_checkpoint(str(tmp_path / "run" / "last.pt"))["epoch"] == 3
+
+
+def test_random_view_subsets_keep_at_least_one_valid_view():
+    g = torch.Generator().manual_seed(0)
+    mask = torch.tensor([[True, True, True, False]] * 200)
+    keep = random_view_subsets(mask, g)
+    assert torch.all(keep <= mask) and torch.all(keep.sum(1) >= 1)
+    assert set(keep.sum(1).tolist()) == {1, 2, 3}
+
+
+def test_config_validation(tmp_path):
+    assert parse_train_config({}).jrn.lr == 3e-5  # the paper's default
+    with pytest.raises(ValueError, match="unknown keys.*'epoch'"):
+        parse_train_config({"jrn": {"epoch": 3}})
+    with pytest.raises(ValueError, match="unknown losses"):
+        parse_train_config({"srn": {"loss_weights": {"l2": 1.0}}})
+    with pytest.raises(ValueError, match="train_bags is empty"):
+        parse_train_config({"data": {"source": "bags"}})
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump({"data": {"noise": {"not_a_knob": 1}}}))
+    with pytest.raises(ValueError, match="not_a_knob"):
+        load_train_config(str(path))
+    assert load_train_config("config/train_default.yaml").model.task_tokens == (31, 32)

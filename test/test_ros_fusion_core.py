@@ -1,0 +1,204 @@
+"""FusionCore (the fusion node without DDS): sync, stamps, partial sets, bad input, outputs, diagnostics."""
+
+from __future__ import annotations
+
+import random
+from typing import List
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message
+from visualization_msgs.msg import Marker, MarkerArray
+
+from muc_ros.ros.diagnostics import WARN, NodeStats
+from muc_ros.ros.fusion_core import FusionCore, FusionSettings, set_stamp_ns
+from muc_ros.ros.fusion_node import body_model_info
+from muc_ros.ros.params import FUSION_PARAMS, validate_fusion
+from muc_ros.types import BodyMesh, FusedBody, InvalidInput
+from ros_fakes import FakeBodyModel, FakePipeline, fake_view
+
+MS = 1_000_000
+S = 1_000_000_000
+CAMS = ["cam0", "cam1", "cam2", "cam3"]
+TOPICS = [f"{c}/view_estimate" for c in CAMS]
+
+
+class Sink:
+    def __init__(self):
+        self.bodies: List[FusedBody] = []
+        self.meshes: List[BodyMesh] = []
+        self.marker_bytes: List[bytes] = []
+
+    def fused_body(self, body):
+        self.bodies.append(body)
+
+    def mesh(self, mesh):
+        self.meshes.append(mesh)
+
+    def markers(self, cdr):
+        self.marker_bytes.append(cdr)
+
+
+def make_core(pipeline=None, **overrides):
+    values = {spec.name: spec.default for spec in FUSION_PARAMS}
+    values.update({"view_topics": TOPICS, "min_views": 2})
+    values.update(overrides)
+    settings = FusionSettings.from_params(validate_fusion(values))
+    pipeline = pipeline or FakePipeline()
+    pose_body, region, parents = body_model_info(FakeBodyModel())
+    warnings = []
+    sink = Sink()
+    core = FusionCore(settings, pipeline, sink, NodeStats("fusion_node"), lambda k, m: warnings.append((k, m)),
+                      pose_body=pose_body, vertex_region=region, parents=parents)
+    return core, sink, pipeline, warnings
+
+
+def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, transl=lambda k, c: (0.0, 0.0, 3.0)):
+    """4 cameras at 30 Hz, stamps jittered by up to 3 ms, arriving 1..6 ms later; returns the stamp rows."""
+    rng = random.Random(seed)
+    events, rows = [], []
+    for k in range(frames):
+        row = {}
+        for c, cam in enumerate(CAMS):
+            stamp = S + k * 33_333_333 + int(rng.uniform(-3, 3) * MS)
+            row[cam] = stamp
+            if not skip(k, c):
+                events.append((stamp + int(rng.uniform(1, 6) * MS), c, stamp, transl(k, c)))
+        rows.append(row)
+    now = 0
+    for arrival, c, stamp, t in sorted(events):
+        now = arrival
+        core.tick(now)
+        core.on_view(TOPICS[c], fake_view(CAMS[c], stamp, t), now)
+    core.tick(now + S)
+    return rows
+
+
+def test_full_sets_carry_the_reference_stamp_and_frame():
+    core, sink, pipe, warnings = make_core()
+    rows = feed_frames(core, 30)
+    assert len(sink.bodies) == 30
+    for body, row in zip(sink.bodies, rows):
+        assert body.stamp_ns == row["cam0"]
+        assert body.frame_id == "cam0_optical"
+        assert sorted(body.camera_ids) == CAMS
+        assert body.latency_ms > 0
+    assert warnings == []
+
+
+def test_reference_camera_missing_gives_newest_stamp():
+    views = [fake_view("cam1", 10), fake_view("cam2", 12)]
+    assert set_stamp_ns(views, "cam0") == 12
+    assert set_stamp_ns(views, "cam1") == 10
+
+
+def test_camera_dying_half_way_gives_partial_sets_and_diagnostics():
+    core, sink, _, _ = make_core()
+    feed_frames(core, 60, skip=lambda k, c: c == 3 and k >= 30)
+    assert len(sink.bodies) == 60
+    assert [len(b.camera_ids) for b in sink.bodies] == [4] * 30 + [3] * 30
+    now = S + 60 * 33_333_333 + 2 * S
+    inputs, output, drops = core.report(now)
+    assert output.values["partial_sets"] == "30"
+    assert output.values["sets_fused"] == "60"
+    assert "latency_ms.p50" in output.values and "latency_ms.p95" in output.values
+    assert set(inputs.values) == {f"rate_hz.{t}" for t in TOPICS}
+
+
+def test_silent_camera_is_reported():
+    core, sink, _, _ = make_core()
+    feed_frames(core, 60, skip=lambda k, c: c == 2)
+    inputs, _, _ = core.report(S + 2 * S)
+    assert inputs.level == WARN and "cam2/view_estimate" in inputs.message
+    assert float(inputs.values["rate_hz.cam0/view_estimate"]) > 10
+
+
+def test_marker_and_mesh_rates_follow_the_set_stamps():
+    core, sink, _, _ = make_core(mesh_rate=15.0, marker_rate=10.0)
+    feed_frames(core, 60)
+    assert len(sink.meshes) == pytest.approx(30, abs=2)
+    assert len(sink.marker_bytes) == pytest.approx(20, abs=2)
+    assert {m.stamp_ns for m in sink.meshes} <= {b.stamp_ns for b in sink.bodies}
+    arr = deserialize_message(sink.marker_bytes[0], MarkerArray)
+    assert [m.type for m in arr.markers] == [Marker.TRIANGLE_LIST, Marker.SPHERE_LIST, Marker.LINE_LIST]
+    assert all(m.header.frame_id == "cam0_optical" for m in arr.markers)
+    assert len(arr.markers[0].points) == 3 * 6 and len(arr.markers[0].colors) == 3 * 6
+
+
+def test_outputs_off_at_rate_zero():
+    core, sink, _, _ = make_core(mesh_rate=0.0, marker_rate=0.0)
+    feed_frames(core, 10)
+    assert len(sink.bodies) == 10 and sink.meshes == [] and sink.marker_bytes == []
+
+
+def test_unknown_camera_and_future_stamp_are_dropped_and_warned_once_per_key():
+    core, sink, _, warnings = make_core()
+    feed_frames(core, 3)
+    for k in range(5):
+        assert not core.on_view(TOPICS[1], fake_view("intruder", 10 * S + k), 10 * S)
+    assert not core.on_view(TOPICS[0], fake_view("cam0", 20 * S), 10 * S)
+    _, _, drops = core.report(10 * S)
+    assert drops.values["drops.unknown_camera"] == "5" and drops.values["drops.future_stamp"] == "1"
+    assert drops.level == WARN
+    assert sum("intruder" in m for _, m in warnings) == 5  # the node's ThrottledLog does the throttling
+
+
+def test_duplicate_and_backwards_stamps_show_up_as_sync_drops():
+    core, sink, _, _ = make_core()
+    core.on_view(TOPICS[0], fake_view("cam0", S), S)
+    assert not core.on_view(TOPICS[0], fake_view("cam0", S), S)
+    assert not core.on_view(TOPICS[0], fake_view("cam0", S - MS), S)
+    _, _, drops = core.report(S)
+    assert drops.values["drops.sync_duplicate_stamp"] == "1"
+    assert drops.values["drops.sync_stamp_backwards"] == "1"
+
+
+def test_fixed_camera_ids_reject_a_swapped_camera():
+    core, sink, _, _ = make_core(camera_ids=CAMS)
+    assert not core.on_view(TOPICS[0], fake_view("cam1", S), S)
+    assert core.on_view(TOPICS[1], fake_view("cam1", S), S)
+
+
+def test_pipeline_errors_are_counted_and_fusion_goes_on():
+    probe, _, _, _ = make_core()
+    rows = feed_frames(probe, 12, seed=3)  # same seed, same stamps below
+    pipe = FakePipeline(fail_on_stamp=rows[4]["cam0"], invalid_on_stamp=rows[7]["cam0"])
+    core, sink, _, warnings = make_core(pipeline=pipe)
+    feed_frames(core, 12, seed=3)
+    assert len(pipe.calls) == 12 and len(sink.bodies) == 10
+    assert [b.stamp_ns for b in sink.bodies] == [r["cam0"] for k, r in enumerate(rows) if k not in (4, 7)]
+    _, _, drops = core.report(rows[-1]["cam0"])
+    assert drops.values["drops.fusion_error"] == "1"
+    assert drops.values["drops.fusion_no_valid_view"] == "1"
+    assert any("fake pipeline failure" in m for _, m in warnings)
+
+
+def test_smoothing_reduces_jitter_and_the_mesh_follows_it():
+    rng = np.random.default_rng(0)
+    noise = {(k, c): rng.normal(0, 0.02) for k in range(90) for c in range(4)}
+    jitter = {}
+    for enabled in (False, True):
+        core, sink, _, _ = make_core(**{"smoothing.enabled": enabled, "smoothing.beta": 0.0, "mesh_rate": 100.0})
+        feed_frames(core, 90, transl=lambda k, c: (noise[k, c], 0.0, 3.0))
+        x = np.array([b.params.transl[0] for b in sink.bodies])
+        jitter[enabled] = np.std(np.diff(x))
+        mesh = {m.stamp_ns: m for m in sink.meshes}
+        for body in sink.bodies[-5:]:
+            np.testing.assert_allclose(mesh[body.stamp_ns].vertices[0], body.params.transl, atol=1e-5)
+    assert jitter[True] < 0.5 * jitter[False]
+
+
+def test_smoothing_without_a_body_model_is_refused():
+    values = {spec.name: spec.default for spec in FUSION_PARAMS}
+    values["smoothing.enabled"] = True
+    settings = FusionSettings.from_params(validate_fusion(values))
+    with pytest.raises(ValueError, match="pose_body"):
+        FusionCore(settings, FakePipeline(), Sink(), NodeStats("x"), lambda k, m: None)
+
+
+def test_reject_counts_invalid_input_reason():
+    core, _, _, warnings = make_core()
+    core.reject(TOPICS[2], InvalidInput("body_pose: contains NaN or Inf", "not_finite"))
+    _, _, drops = core.report(S)
+    assert drops.values["drops.not_finite"] == "1"
+    assert "NaN" in warnings[-1][1]

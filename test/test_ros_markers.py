@@ -1,0 +1,96 @@
+"""The MarkerArray fast path: numpy-built CDR bytes equal the plain rclpy message, field by field."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from visualization_msgs.msg import Marker, MarkerArray
+
+from muc_ros.ros.markers import plain_marker_array
+from muc_ros.viz.cdr import marker_array_cdr
+from muc_ros.viz.markers import REGION_COLORS, body_markers, mesh_marker, skeleton_marker
+
+FULL_FACES = 20_908
+FULL_VERTICES = 10_475
+
+
+def random_body(num_vertices: int, num_faces: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    vertices = rng.normal(size=(num_vertices, 3)).astype(np.float32)
+    faces = rng.integers(0, num_vertices, (num_faces, 3))
+    joints = rng.normal(size=(127, 3)).astype(np.float32)
+    parents = np.concatenate([[-1], rng.integers(0, np.arange(1, 55))])
+    region = rng.integers(0, 4, num_vertices)
+    return vertices, faces, joints, parents, region
+
+
+def received(msg: MarkerArray) -> MarkerArray:
+    """What a subscriber gets from the plain message (float32 fields rounded on the wire)."""
+    return deserialize_message(serialize_message(msg), MarkerArray)
+
+
+def assert_same_marker(a: Marker, b: Marker) -> None:
+    for name in ("ns", "id", "type", "action", "frame_locked", "text", "mesh_resource", "texture_resource",
+                 "mesh_use_embedded_materials"):
+        assert getattr(a, name) == getattr(b, name), name
+    assert a.header == b.header and a.pose == b.pose and a.scale == b.scale and a.color == b.color
+    assert a.lifetime == b.lifetime and a.texture == b.texture and a.mesh_file == b.mesh_file
+    assert list(a.uv_coordinates) == list(b.uv_coordinates)
+    pa = np.array([[p.x, p.y, p.z] for p in a.points])
+    pb = np.array([[p.x, p.y, p.z] for p in b.points])
+    ca = np.array([[c.r, c.g, c.b, c.a] for c in a.colors])
+    cb = np.array([[c.r, c.g, c.b, c.a] for c in b.colors])
+    assert pa.shape == pb.shape and np.array_equal(pa, pb)
+    assert ca.shape == cb.shape and np.array_equal(ca, cb)
+
+
+@pytest.mark.parametrize("num_faces, stride", [(40, 1), (41, 3), (0, 1)])
+def test_fast_path_deserialises_to_the_plain_message(num_faces, stride):
+    vertices, faces, joints, parents, region = random_body(30, num_faces)
+    specs = body_markers(vertices, faces, joints, "cam2_optical", 1_700_000_123_456_789, parents=parents,
+                         vertex_region=region, face_stride=stride)
+    fast = deserialize_message(marker_array_cdr(specs), MarkerArray)
+    plain = received(plain_marker_array(specs))
+    assert len(fast.markers) == len(plain.markers) == 3
+    for a, b in zip(fast.markers, plain.markers):
+        assert_same_marker(a, b)
+
+
+def test_full_mesh_fast_path_matches_and_is_fast():
+    vertices, faces, joints, parents, region = random_body(FULL_VERTICES, FULL_FACES, seed=1)
+    build = lambda: marker_array_cdr(body_markers(vertices, faces, joints, "cam0", 5, parents=parents,
+                                                  vertex_region=region))
+    build()
+    t0 = time.perf_counter()
+    cdr = build()
+    fast_ms = (time.perf_counter() - t0) * 1e3
+    plain = plain_marker_array(body_markers(vertices, faces, joints, "cam0", 5, parents=parents, vertex_region=region))
+    # same payload as rclpy's own serialisation (padding bytes aside, which rclpy leaves unset)
+    assert len(cdr) == len(serialize_message(plain))
+    plain = received(plain)
+    fast = deserialize_message(cdr, MarkerArray)
+    assert len(fast.markers[0].points) == 3 * FULL_FACES
+    for a, b in zip(fast.markers, plain.markers):
+        assert_same_marker(a, b)
+    assert fast_ms < 60, f"fast path took {fast_ms:.1f} ms (budget 15 ms on an idle machine)"
+
+
+def test_triangle_list_geometry_and_colours():
+    vertices = np.arange(12, dtype=np.float32).reshape(4, 3)
+    faces = np.array([[0, 1, 2], [2, 3, 0]])
+    m = mesh_marker(vertices, faces, "f", 0, vertex_region=np.array([0, 1, 2, 3]))
+    assert m.type == Marker.TRIANGLE_LIST and m.scale == (1.0, 1.0, 1.0)
+    np.testing.assert_array_equal(m.points, vertices[[0, 1, 2, 2, 3, 0]])
+    np.testing.assert_array_equal(m.colors, REGION_COLORS[[0, 1, 2, 2, 3, 0]])
+    with pytest.raises(ValueError, match="faces index"):
+        mesh_marker(vertices, np.array([[0, 1, 9]]), "f", 0)
+
+
+def test_skeleton_is_one_line_per_bone():
+    joints = np.arange(15, dtype=np.float64).reshape(5, 3)
+    m = skeleton_marker(joints, np.array([-1, 0, 0, 1, 2]), "f", 0)
+    assert m.type == Marker.LINE_LIST
+    np.testing.assert_array_equal(m.points, joints[[0, 1, 0, 2, 1, 3, 2, 4]])
