@@ -10,7 +10,7 @@ demo: setup
 	$(VENV)/bin/muc-ros demo
 
 setup:
-	bash scripts/setup.sh
+	bash scripts/setup.sh --with-landmarks
 
 test:
 	@test -x $(PY) || { echo "no $(VENV): run 'make demo' (or 'make setup') first" >&2; exit 2; }

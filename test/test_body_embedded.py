@@ -152,3 +152,14 @@ def test_cache_is_safe_for_concurrent_first_use(tmp_path):
     assert all(p.returncode == 0 for p in procs)
     assert all(o.split() == ["10475", str(tmp_path / FILE_NAME)] for o in outs)
     assert os.listdir(tmp_path) == [FILE_NAME]
+
+
+def test_unwritable_cache_falls_back_to_the_temp_folder(tmp_path, monkeypatch):
+    from muc_ros.body import embedded
+
+    blocked = tmp_path / "not_a_folder"
+    blocked.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("MUC_ROS_CACHE", str(blocked))
+    monkeypatch.setattr(embedded.tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
+    path = embedded.embedded_model_path()
+    assert path == str(tmp_path / "tmp" / f"muc_ros-{os.getuid()}" / FILE_NAME) and os.path.isfile(path)

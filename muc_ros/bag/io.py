@@ -9,9 +9,7 @@ name. Every error is a BagError naming the file and, where it applies, the byte 
 from __future__ import annotations
 
 import os
-import queue
 import shutil
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Iterable, Iterator, List, Optional, Sequence
@@ -193,54 +191,14 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-class _MessageQueue:
-    """Hands add_message calls to a writer thread, so chunk compression and CRCs (which release the
-    GIL) overlap with the caller's work. Anything else on the McapWriter runs after drain()."""
-
-    def __init__(self, mcap: McapWriter, max_pending: int = 256):
-        self._mcap = mcap
-        self._queue: queue.Queue = queue.Queue(maxsize=max_pending)
-        self.error: Optional[BaseException] = None
-        self._thread = threading.Thread(target=self._run, name="bag-writer", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            item = self._queue.get()
-            try:
-                if item is None:
-                    return
-                if self.error is None:
-                    self._mcap.add_message(**item)
-            except BaseException as exc:  # noqa: BLE001  (handed to the caller by drain/put)
-                self.error = exc
-            finally:
-                self._queue.task_done()
-
-    def put(self, **message) -> None:
-        if self.error is not None:
-            raise self.error
-        self._queue.put(message)
-
-    def drain(self) -> None:
-        """Wait until every queued message is written; re-raise the writer thread's error."""
-        self._queue.join()
-        if self.error is not None:
-            raise self.error
-
-    def stop(self) -> None:
-        self._queue.put(None)
-        self._thread.join()
-
-
 class BagWriter:
     """Write a rosbag2 MCAP bag: a directory (metadata.yaml + <name>.mcap) or, for a '.mcap' path, one file.
 
     The file is what rosbag2's MCAP storage writes: profile 'ros2', schemas `ros2msg` with the full
     concatenated definition (nested types included), channels with `offered_qos_profiles` and
     `topic_type_hash` (RIHS01) metadata, zstd chunks with CRCs (so damage is detected on reading),
-    and a 'rosbag2' metadata record. Messages are written by a background thread. Use as a context
-    manager: a clean exit renames the temporary output into place, an exception removes it.
+    and a 'rosbag2' metadata record. Use as a context manager: a clean exit renames the temporary
+    output into place, an exception removes it.
     """
 
     def __init__(self, path: os.PathLike | str, store: Optional[Typestore] = None, overwrite: bool = False,
@@ -258,7 +216,6 @@ class BagWriter:
         self._compression = CompressionType.ZSTD if compress else CompressionType.NONE
         self._stream = None
         self._mcap: Optional[McapWriter] = None
-        self._pending: Optional[_MessageQueue] = None
         self._schemas: Dict[str, int] = {}
         self._topics: Dict[str, _TopicOut] = {}
         self._start_ns: Optional[int] = None
@@ -275,7 +232,6 @@ class BagWriter:
         self._stream = open(self._tmp_root / f"{self._bag_name}.mcap", "wb")
         self._mcap = McapWriter(self._stream, compression=self._compression, enable_crcs=True)
         self._mcap.start(profile="ros2", library=f"muc_ros {__version__}")
-        self._pending = _MessageQueue(self._mcap)
         return self
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = (DEFAULT_QOS,),
@@ -290,7 +246,6 @@ class BagWriter:
             except UnknownMessageType as exc:
                 raise BagError(f"{self.path}: topic {topic}: {exc}") from None
             msgdef, rihs01 = message_definition(self.store, msgtype)
-        self._pending.drain()  # the writer thread is idle while records are registered
         if msgtype not in self._schemas:
             self._schemas[msgtype] = self._mcap.register_schema(name=msgtype, encoding="ros2msg",
                                                                 data=msgdef.encode("utf-8"))
@@ -308,7 +263,8 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {topic} was not added before writing")
         t = int(log_time_ns)
         try:
-            self._pending.put(channel_id=out.channel, log_time=t, publish_time=t, sequence=out.count, data=bytes(data))
+            self._mcap.add_message(channel_id=out.channel, log_time=t, publish_time=t, sequence=out.count,
+                                   data=bytes(data))
         except OSError as exc:
             raise BagError(f"{self.path}: writing failed: {_describe(exc)}") from None
         out.count += 1
@@ -320,13 +276,10 @@ class BagWriter:
         self.write(topic, log_time_ns, self.store.serialize_cdr(msg, msg.__msgtype__))
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        mcap, stream, pending = self._mcap, self._stream, self._pending
-        self._mcap = self._stream = self._pending = None
+        mcap, stream = self._mcap, self._stream
+        self._mcap = self._stream = None
         try:
-            pending.stop()
             if exc_type is None:
-                if pending.error is not None:
-                    raise pending.error
                 info = self._metadata()
                 mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False)})
                 mcap.finish()

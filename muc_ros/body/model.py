@@ -26,6 +26,7 @@ from muc_ros.body.skeleton import (
 )
 
 log = logging.getLogger(__name__)
+_said_embedded: list = []  # the embedded-model notice is logged once per process
 
 # name -> number of axis-angle values (hands: when not using PCA)
 POSE_ARGS = {
@@ -100,8 +101,11 @@ class BodyModel(nn.Module):
         buf("j_shape_dirs", np.einsum("jv,vkc->cjk", data.j_regressor, dirs).reshape(dirs.shape[2], -1))  # (C, J*3)
         self.has_posedirs = data.posedirs is not None
         if self.has_posedirs:
-            buf("posedirs", data.posedirs.reshape(nv * 3, -1))  # (V*3, 486), applied as P @ feat^T
-            self.posedirs = _sparse_if_sparse(self.posedirs)
+            # Dense: (486, V*3), applied as feat @ P (a GEMV at batch 1, twice as fast as P^T @ feat^T
+            # on the CPU). Mostly zero: CSR of P^T (V*3, 486), applied as P^T @ feat^T.
+            buf("posedirs", data.posedirs.reshape(nv * 3, -1).T)
+            sparse = _sparse_if_sparse(self.posedirs.T.contiguous())
+            self.posedirs = sparse if sparse.layout == torch.sparse_csr else self.posedirs
         buf("lbs_weights", data.weights)
         self.register_buffer("skin_weights", _sparse_if_sparse(self.lbs_weights), persistent=False)
         longs = dict(dtype=torch.long, device=device)
@@ -230,7 +234,8 @@ class BodyModel(nn.Module):
         if self.has_posedirs:
             eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
             feat = (rot[:, 1:] - eye).reshape(bsz, -1)
-            v_posed = v_posed + (self.posedirs @ feat.T).T.reshape(bsz, -1, 3)
+            offsets = feat @ self.posedirs if self.posedirs.layout == torch.strided else (self.posedirs @ feat.T).T
+            v_posed = v_posed + offsets.reshape(bsz, -1, 3)
         posed_joints, skin_r, skin_t = rigid_transforms(rot, j_rest, self.parents, self._levels)
         vertices = skin(v_posed, self.skin_weights, skin_r, skin_t)
 
@@ -263,8 +268,8 @@ def load_body_model(path: Optional[str] = None, gender: str = "neutral", num_bet
     """Load a SMPL-X body model.
 
     path: a SMPLX_{NEUTRAL,MALE,FEMALE}.npz file or a folder holding them; None -> the embedded
-    procedural model (generated and cached on first use, see muc_ros.body.embedded). gender picks
-    the file in a folder. use_pca: hand poses are num_pca_comps PCA coefficients instead of 45
+    procedural model (generated and cached on first use, see muc_ros.body.embedded; gender-neutral,
+    logged once per process). gender picks the file in a folder. use_pca: hand poses are num_pca_comps PCA coefficients instead of 45
     axis-angle values. flat_hand_mean=True: hand poses are relative to the flat hand (the smplx
     library's default is False: relative to the file's mean hand). use_face_contour: 144 joints.
     """
@@ -272,6 +277,10 @@ def load_body_model(path: Optional[str] = None, gender: str = "neutral", num_bet
         from muc_ros.body.embedded import embedded_model_path
 
         file_path, embedded = embedded_model_path(), True
+        if not _said_embedded:
+            log.info("no SMPL-X model file given: using the embedded procedural body model %s (not the real "
+                     "SMPL-X; pass path= a SMPLX_*.npz for that)", file_path)
+            _said_embedded.append(file_path)
     else:
         file_path, embedded = resolve_model_path(str(path), gender), False
     data = read_model_file(file_path)

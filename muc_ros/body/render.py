@@ -49,10 +49,11 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, size: Tu
 
     vertices (V, 3) in the camera frame, metres; faces (F, 3) int, counter-clockwise seen from
     outside (SMPL-X and the embedded model are); K (3, 3); size (height, width).
-    image: (H, W, 3) uint8 BGR to draw on (not modified), else a black one. color: BGR of the
-    whole mesh, or face_colors (F, 3) per face. alpha < 1 blends the mesh over the image. Faces
-    with a vertex closer than `near` metres, and (cull_back_faces) faces turned away from the
-    camera, are skipped; set cull_back_faces=False for open or inconsistently wound meshes.
+    image: (H, W, 3) uint8 to draw on (not modified), else a black one. color: of the whole mesh,
+    or face_colors (F, 3) per face, in the image's channel order (BGR for cv2.imwrite). alpha < 1
+    blends the mesh over the image. Faces with a vertex closer than `near` metres, and
+    (cull_back_faces) faces turned away from the camera, are skipped; set cull_back_faces=False
+    for open or inconsistently wound meshes.
     Returns (H, W, 3) uint8.
     """
     h, w = size

@@ -154,3 +154,16 @@ def validate_fusion(values: Dict[str, Any]) -> Dict[str, Any]:
     if ref and ids != [""] and ref not in ids:
         raise ParameterError("reference_camera", ref, "'' or one of camera_ids: " + ", ".join(ids))
     return values
+
+
+def markdown_table(specs: Sequence[ParamSpec]) -> str:
+    """The README's parameter table for `specs` (a test keeps the README equal to this)."""
+    rows = ["| parameter | default | allowed | description |", "|---|---|---|---|"]
+    for spec in specs:
+        allowed = ", ".join(spec.choices) if spec.choices else spec.allowed or "any " + type(spec.default).__name__
+        rows.append(f"| `{spec.name}` | `{spec.default!r}` | {allowed} | {spec.description} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print("### encoder_node\n\n" + markdown_table(ENCODER_PARAMS) + "\n\n### fusion_node\n\n" + markdown_table(FUSION_PARAMS))

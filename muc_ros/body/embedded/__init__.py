@@ -27,10 +27,13 @@ How it differs from the real SMPL-X (which users bring, see load_body_model(path
 
 from __future__ import annotations
 
+import logging
 import os
 import tempfile
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 GENERATOR_VERSION = 5
 FILE_NAME = f"SMPLX_EMBEDDED_v{GENERATOR_VERSION}.npz"
@@ -61,11 +64,18 @@ def write_embedded_model(path: str) -> str:
 
 
 def embedded_model_path() -> str:
-    """Path of the cached embedded model file, generating it first if needed."""
-    path = os.path.join(cache_dir(), FILE_NAME)
-    if not os.path.isfile(path):
-        write_embedded_model(path)
-    return path
+    """Path of the cached embedded model file, generating it first if needed (in the system temp
+    folder when the cache folder cannot be written)."""
+    primary = os.path.join(cache_dir(), FILE_NAME)
+    fallback = os.path.join(tempfile.gettempdir(), f"muc_ros-{os.getuid()}", FILE_NAME)
+    for path in (primary, fallback):
+        if os.path.isfile(path):
+            return path
+    try:
+        return write_embedded_model(primary)
+    except OSError as exc:
+        log.warning("cannot write the embedded body model to %s (%s); writing %s instead", primary, exc, fallback)
+        return write_embedded_model(fallback)
 
 
 def write_full_size_model(path: str, seed: int = 0) -> str:
