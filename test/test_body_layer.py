@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import smplx
 import torch
@@ -21,6 +22,19 @@ def full_file(tmp_path_factory) -> str:
     """The embedded model with what the official file has and it lacks: dense pose correctives
     and the 300 + 100 component shape space."""
     return write_full_size_model(str(tmp_path_factory.mktemp("smplx") / "SMPLX_NEUTRAL.npz"))
+
+
+@pytest.fixture(scope="module")
+def sparse_file(tmp_path_factory, embedded_file) -> str:
+    """Pose correctives that are mostly exact zeros: the layer applies them as a sparse matrix."""
+    rng = np.random.default_rng(3)
+    data = dict(np.load(embedded_file))
+    posedirs = rng.standard_normal(data["posedirs"].shape) * 2e-3
+    posedirs[rng.random(posedirs.shape) < 0.9] = 0.0
+    data["posedirs"] = posedirs
+    path = tmp_path_factory.mktemp("smplx_sparse") / "SMPLX_NEUTRAL.npz"
+    np.savez(path, **data)
+    return str(path)
 
 
 def _params(batch: int, dtype, nh: int, nb: int, ne: int, seed: int) -> dict:
@@ -44,15 +58,19 @@ CASES = [  # dtype, tolerance, flat_hand_mean, use_pca, contour, betas, expressi
 
 
 @pytest.mark.parametrize("which,dtype,tol,flat,pca,contour,nb,ne,batch",
-                         [("embedded",) + c for c in CASES] + [("full",) + c for c in (CASES[0], CASES[2])])
+                         [("embedded",) + c for c in CASES] + [("full",) + c for c in (CASES[0], CASES[2])]
+                         + [("sparse",) + CASES[1]])
 def test_matches_smplx(request, which, dtype, tol, flat, pca, contour, nb, ne, batch):
     path = request.getfixturevalue(f"{which}_file")
     if which == "full":
         nb, ne = 16, 12  # a shape space of 300 + 100: more than the default 10 + 10
-    ref = smplx.SMPLX(path, batch_size=batch, use_pca=pca, num_pca_comps=6, flat_hand_mean=flat,
-                      use_face_contour=contour, num_betas=nb, num_expression_coeffs=ne, dtype=dtype)
     ours = load_body_model(path, num_betas=nb, num_expression=ne, dtype=dtype, use_pca=pca, num_pca_comps=6,
                            flat_hand_mean=flat, use_face_contour=contour)
+    assert ours.has_posedirs == (which != "embedded")
+    if which == "sparse":
+        assert ours.posedirs.layout == torch.sparse_csr
+    ref = smplx.SMPLX(path, batch_size=batch, use_pca=pca, num_pca_comps=6, flat_hand_mean=flat,
+                      use_face_contour=contour, num_betas=nb, num_expression_coeffs=ne, dtype=dtype)
     for seed in range(2):
         kw = _params(batch, dtype, 6 if pca else 45, nb, ne, seed)
         with torch.no_grad():

@@ -122,3 +122,10 @@ def test_vertex_normals_of_a_tetrahedron_point_outward():
     centre = v[0].mean(0)
     assert torch.all(((v[0] - centre) * n).sum(1) > 0)
     assert torch.allclose(n.norm(dim=1), torch.ones(4))
+
+
+def test_wrong_vertex_count_is_refused(mapper):
+    with pytest.raises(ValueError, match="vertices: got 100 per mesh, expected 10475"):
+        mapper(torch.zeros(1, 100, 3))
+    with pytest.raises(ValueError, match=r"vertices: got shape \(10475, 3\), expected \(B, V, 3\)"):
+        mapper(torch.zeros(10475, 3))

@@ -6,7 +6,7 @@ recorded bag holding ViewEstimate topics plus a `ground_truth` topic (the bag re
 pairs). The first view of a pair is its reference view. Tensors (B samples, V view slots):
 
     inputs   task_tokens (B,V,T,D)  hand_tokens (B,V,H,Dh)  camera (B,V,3)  mask (B,V) bool
-             pose (B,V,52,3) rad  global_orient (B,V,3) rad  transl (B,V,3) m  eyes (B,V,2,3) rad
+             pose (B,V,52,3) rad  global_orient (B,V,3) rad  transl (B,V,3) m
              betas (B,V,NB)  expression (B,V,NE)
     truth    gt_pose (B,52,3)  gt_betas (B,NB)  gt_expression (B,NE)  gt_global_orient (B,V,3)
              gt_transl (B,V,3)  gt_joints (B,V,55,3) m, each view's camera frame
@@ -27,11 +27,11 @@ import torch
 from muc_ros.fusion.body_io import run_body
 from muc_ros.types import BodyGroundTruth, InvalidInput, SmplxParams, ViewEstimate
 
-INPUT_KEYS = ("task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "eyes", "betas",
+INPUT_KEYS = ("task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "betas",
               "expression")
 TRUTH_KEYS = ("gt_pose", "gt_betas", "gt_expression", "gt_global_orient", "gt_transl", "gt_joints", "rest_joints")
 ORACLE_KEYS = ("sigma_pose", "sigma_betas", "sigma_expression")
-_VIEW_KEYS = {"task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "eyes", "betas",
+_VIEW_KEYS = {"task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "betas",
               "expression", "gt_global_orient", "gt_transl", "gt_joints", *ORACLE_KEYS}
 
 
@@ -118,7 +118,6 @@ def _chunk_tensors(pairs: List[Tuple[List[ViewEstimate], BodyGroundTruth]], sigm
         cols["pose"].append(_pad([fused_pose_of(v.params) for v in views], n))
         cols["global_orient"].append(_pad([v.params.global_orient for v in views], n))
         cols["transl"].append(_pad([v.params.transl for v in views], n))
-        cols["eyes"].append(_pad([np.stack([v.params.leye_pose, v.params.reye_pose]) for v in views], n))
         cols["betas"].append(_pad([v.params.betas for v in views], n))
         cols["expression"].append(_pad([v.params.expression for v in views], n))
         cols["gt_pose"].append(fused_pose_of(gt.world_params))

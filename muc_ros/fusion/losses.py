@@ -15,10 +15,9 @@ _TARGET_FLOOR = 0.05  # keeps a joint that is the farthest in every view from a 
 BODY_JOINTS_IN_55 = slice(1, 22)
 
 
-def full_pose(global_orient: torch.Tensor, pose52: torch.Tensor, eyes: torch.Tensor = None) -> torch.Tensor:
-    """(N, 55, 3) SMPL-X full pose from global_orient (N, 3), fused-order pose (N, 52, 3), eyes (N, 2, 3)."""
-    if eyes is None:
-        eyes = torch.zeros(pose52.shape[0], 2, 3, dtype=pose52.dtype)
+def full_pose(global_orient: torch.Tensor, pose52: torch.Tensor) -> torch.Tensor:
+    """(N, 55, 3) SMPL-X full pose from global_orient (N, 3) and fused-order pose (N, 52, 3); eyes at rest."""
+    eyes = torch.zeros(pose52.shape[0], 2, 3, dtype=pose52.dtype)
     return torch.cat([global_orient[:, None], pose52[:, :21], pose52[:, 51:52], eyes, pose52[:, 21:51]], 1)
 
 

@@ -72,11 +72,6 @@ def matrix_to_quaternion(m: torch.Tensor) -> torch.Tensor:
     return q / q.norm(dim=-1, keepdim=True).clamp_min(_EPS)
 
 
-def compose_axis_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Rotation R(a) @ R(b) as axis-angle; a, b (..., 3) radians."""
-    return matrix_to_axis_angle(axis_angle_to_matrix(a) @ axis_angle_to_matrix(b))
-
-
 def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """(...,) angle in radians between the rotations given as axis-angle (..., 3)."""
     qa, qb = axis_angle_to_quaternion(a), axis_angle_to_quaternion(b)

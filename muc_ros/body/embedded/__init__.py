@@ -35,7 +35,7 @@ import numpy as np
 
 log = logging.getLogger(__name__)
 
-GENERATOR_VERSION = 5
+GENERATOR_VERSION = 6  # bump on any change to the generated arrays (a stale cache fails the tests)
 FILE_NAME = f"SMPLX_EMBEDDED_v{GENERATOR_VERSION}.npz"
 
 

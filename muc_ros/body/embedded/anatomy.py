@@ -114,7 +114,7 @@ def torso(count: int, segments: int) -> Part:
     to_collar = smoothstep(ax, 0.05, 0.12) * smoothstep(y, 0.12, 0.22)
     to_shoulder = smoothstep(ax, 0.13, 0.19) * smoothstep(y, 0.15, 0.22)
     # Lower lateral torso follows the hips.
-    to_hip = smoothstep(-y, 0.27, 0.37) * smoothstep(ax, 0.02, 0.08)
+    to_hip = smoothstep(-y, 0.24, 0.36) * smoothstep(ax, 0.0, 0.06)
     for amount, left, right in ((to_collar, "left_collar", "right_collar"),
                                 (to_shoulder, "left_shoulder", "right_shoulder"),
                                 (to_hip, "left_hip", "right_hip")):
