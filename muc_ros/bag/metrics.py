@@ -9,7 +9,7 @@ import torch
 
 from muc_ros.eval.metrics import mpjpe, pa_mpjpe, pa_mpvpe
 from muc_ros.fusion.body_io import run_body
-from muc_ros.types import BodyGroundTruth, FusedBody
+from muc_ros.types import BodyGroundTruth, FusedBody, SmplxParams
 
 METRICS = ("mpjpe", "pa_mpjpe", "pa_mpvpe", "pa_mpvpe_hands", "pa_mpvpe_face")
 BATCH = 128
@@ -20,16 +20,21 @@ def body_errors(bodies: Sequence[FusedBody], ground_truth: Dict[int, BodyGroundT
     camera's frame. Returns {metric: (N,) float array} (N = bodies with ground truth)."""
     pairs = [(b.params, ground_truth[b.stamp_ns].for_camera(b.reference_camera_id))
              for b in bodies if b.stamp_ns in ground_truth]
+    return params_errors([p for p, _ in pairs], [t for _, t in pairs], body_model)
+
+
+def params_errors(predicted: Sequence[SmplxParams], true: Sequence[SmplxParams], body_model) -> Dict[str, np.ndarray]:
+    """Errors in mm of each predicted body against its true one, both in the same frame.
+    Returns {metric: (N,) float array}."""
     out: Dict[str, List[np.ndarray]] = {name: [] for name in METRICS}
     region = body_model.vertex_region
-    for start in range(0, len(pairs), BATCH):
-        chunk = pairs[start:start + BATCH]
-        pred = run_body(body_model, [p for p, _ in chunk])
-        true = run_body(body_model, [t for _, t in chunk])
+    for start in range(0, len(predicted), BATCH):
+        pred = run_body(body_model, predicted[start:start + BATCH])
+        truth = run_body(body_model, true[start:start + BATCH])
         with torch.no_grad():
-            vertex = pa_mpvpe(pred.vertices, true.vertices, region)
-            scores = {"mpjpe": mpjpe(pred.skinned_joints, true.skinned_joints),
-                      "pa_mpjpe": pa_mpjpe(pred.skinned_joints, true.skinned_joints),
+            vertex = pa_mpvpe(pred.vertices, truth.vertices, region)
+            scores = {"mpjpe": mpjpe(pred.skinned_joints, truth.skinned_joints),
+                      "pa_mpjpe": pa_mpjpe(pred.skinned_joints, truth.skinned_joints),
                       "pa_mpvpe": vertex["all"], "pa_mpvpe_hands": vertex["hands"], "pa_mpvpe_face": vertex["face"]}
         for name in METRICS:
             out[name].append(scores[name].double().numpy())

@@ -1,0 +1,186 @@
+"""`muc-ros demo`: the whole pipeline on a synthetic 4-camera recording, on the embedded defaults.
+
+1. `muc-ros sim`: a person moving in front of 4 random uncalibrated cameras -> recording/ (MCAP).
+2. `muc-ros replay`: the fusion node's own core over it (same synchroniser, JRN + SRN with the
+   shipped checkpoint) -> fused.mcap, with FusedBody, mesh and markers.
+3. The error table against the recording's ground truth: each single view, then fused over the
+   first 1, 2, 3 and 4 cameras (demo_metrics.md), and a contact sheet PNG (contact_sheet.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Dict, List
+
+from muc_ros.bag import convert as C
+from muc_ros.bag.io import BagReader
+
+METRIC_NAMES = {"pa_mpjpe": "PA-MPJPE", "mpjpe": "MPJPE", "pa_mpvpe": "PA-MPVPE",
+                "pa_mpvpe_hands": "PA-MPVPE hands", "pa_mpvpe_face": "PA-MPVPE face"}
+VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
+
+
+def _read_recording(path: Path):
+    """(views by stamp: {stamp: {camera: ViewEstimate}}, ground truth by stamp, camera ids in order)."""
+    views: Dict[int, Dict[str, object]] = defaultdict(dict)
+    truth = {}
+    with BagReader(path) as reader:
+        view_topics = sorted(t.name for t in reader.topics if t.msgtype == VIEW_TYPE)
+        for message in reader.messages(view_topics + ["/ground_truth"]):
+            msg = reader.deserialize(message)
+            if message.msgtype == VIEW_TYPE:
+                view = C.view_from_msg(msg)
+                views[view.stamp_ns][view.camera_id] = view
+            else:
+                gt = C.ground_truth_from_msg(msg)
+                truth[gt.stamp_ns] = gt
+    cameras = sorted({cam for by_cam in views.values() for cam in by_cam})
+    return views, truth, cameras
+
+
+def metrics_by_cameras(recording: Path, pipeline, body_model) -> Dict[str, Dict[str, float]]:
+    """Mean errors (mm) of the single views and of the fusion of k = 2..N cameras.
+
+    For k cameras every one of the C(N, k) camera subsets is fused (its first camera is the
+    reference) and scored in the reference camera's frame; single views in their own frame.
+    """
+    from itertools import combinations
+
+    from muc_ros.bag.metrics import params_errors
+
+    views, truth, cameras = _read_recording(recording)
+    stamps = [s for s in sorted(views) if s in truth and len(views[s]) == len(cameras)]
+    single = params_errors([views[s][c].params for s in stamps for c in cameras],
+                           [truth[s].for_camera(c) for s in stamps for c in cameras], body_model)
+    per_cam = {k: v.reshape(len(stamps), len(cameras)) for k, v in single.items()}
+    best = int(per_cam["pa_mpjpe"].mean(0).argmin())
+    rows = {"single view (mean over cameras)": {k: float(v.mean()) for k, v in per_cam.items()},
+            f"best single camera ({cameras[best]})": {k: float(v[:, best].mean()) for k, v in per_cam.items()}}
+    for k in range(2, len(cameras) + 1):
+        fused, true = [], []
+        for subset in combinations(cameras, k):
+            fused += [pipeline.fuse([views[s][c] for c in subset], subset[0], s).body.params for s in stamps]
+            true += [truth[s].for_camera(subset[0]) for s in stamps]
+        errors = params_errors(fused, true, body_model)
+        rows[f"fused, {k} cameras"] = {name: float(v.mean()) for name, v in errors.items()}
+    return rows
+
+
+def metrics_markdown(rows: Dict[str, Dict[str, float]], frames: int) -> List[str]:
+    lines = [f"Errors against the recording's ground truth, mean over {frames} frames (mm):", "",
+             "| | " + " | ".join(METRIC_NAMES.values()) + " |", "|---" * (len(METRIC_NAMES) + 1) + "|"]
+    for name, values in rows.items():
+        lines.append(f"| {name} | " + " | ".join(f"{values[m]:.1f}" for m in METRIC_NAMES) + " |")
+    return lines
+
+
+def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model) -> Path:
+    """Contact sheet of the middle fused frame (see muc_ros.eval.contact_sheet)."""
+    from muc_ros.eval.contact_sheet import CameraPanel, write_contact_sheet
+
+    with BagReader(fused_bag) as reader:
+        bodies = [C.fused_from_msg(reader.deserialize(m)) for m in reader.messages(["/fused_body"])]
+    if not bodies:
+        raise RuntimeError(f"{fused_bag}: no fused body to draw")
+    body = bodies[len(bodies) // 2]
+    images, infos, estimates, truth = {}, {}, {}, None
+    with BagReader(recording) as reader:
+        for message in reader.messages():
+            if message.msgtype not in ("sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", VIEW_TYPE,
+                                       "muc_msgs/msg/BodyGroundTruth"):
+                continue
+            msg = reader.deserialize(message)
+            camera = message.topic.strip("/").split("/")[0]
+            if message.msgtype == "sensor_msgs/msg/CameraInfo":
+                infos.setdefault(camera, msg)
+            elif C.stamp_to_ns(msg.header.stamp) != body.stamp_ns:
+                continue
+            elif message.msgtype == "sensor_msgs/msg/Image":
+                images[camera] = C.image_from_msg(msg)
+            elif message.msgtype == VIEW_TYPE:
+                estimates[camera] = C.view_from_msg(msg)
+            else:
+                truth = C.ground_truth_from_msg(msg)
+    panels = []
+    for camera in sorted(images):
+        info = infos[camera]
+        K = C.camera_info_intrinsics(info).copy()
+        binning = max(1, int(info.binning_x))
+        K[:2] /= binning
+        panels.append(CameraPanel(camera, images[camera], K, estimates[camera].params))
+    write_contact_sheet(str(out_png), panels, body, truth.for_camera(body.reference_camera_id), body_model)
+    return out_png
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from muc_ros.bag.replay import replay_bag
+    from muc_ros.bag.replay_command import summary_lines
+    from muc_ros.bag.sim_bag import write_sim_bag
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    recording, fused_bag = out / "recording", out / "fused.mcap"
+    started = time.perf_counter()
+
+    print(f"[1/3] simulating {args.cameras} uncalibrated cameras, {args.seconds} s at {args.fps} fps -> {recording}")
+    frames = int(round(args.seconds * args.fps))
+    with tqdm(total=frames, unit="frame", desc="sim") as bar:
+        write_sim_bag(recording, num_cameras=args.cameras, seconds=args.seconds, fps=args.fps, seed=args.seed,
+                      overwrite=True, progress=bar.update)
+
+    print(f"[2/3] fusing the views offline ({args.mode}) -> {fused_bag}")
+    pipeline = FusionPipeline.create(mode=args.mode)
+    with tqdm(unit="msg", desc="replay") as bar:
+        def progress(n: int, total: int) -> None:
+            bar.total = total
+            bar.update(n)
+
+        result = replay_bag(recording, fused_bag, params={"fusion_mode": args.mode}, pipeline=pipeline,
+                            overwrite=True, progress=progress)
+    print("\n".join(summary_lines(result)))
+
+    print("[3/3] scoring against the ground truth and drawing the contact sheet")
+    body_model = pipeline.body_model
+    rows = metrics_by_cameras(recording, pipeline, body_model)
+    table = metrics_markdown(rows, frames)
+    (out / "demo_metrics.md").write_text("\n".join(table) + "\n", encoding="utf-8")
+    print("\n".join(table))
+    sheet = contact_sheet(recording, fused_bag, out / "contact_sheet.png", body_model)
+
+    print(f"\ndone in {time.perf_counter() - started:.0f} s. Files in {out}/:")
+    print(f"  {recording.name}/          the synthetic recording (images, camera info, view estimates, ground truth)")
+    print(f"  {fused_bag.name}           fused bodies, meshes and markers: open it in Foxglove, or `muc-ros bag info`")
+    print(f"  {sheet.name}      each camera with its own mesh and JRN weights, and the fused body")
+    print("  demo_metrics.md        the error table above")
+    print("Next: `muc-ros bag play " + str(fused_bag) + "` into RViz (fixed frame cam0_optical_frame, topic /markers);")
+    print("      `muc-ros run --config config/muc.yaml` for the live graph; README.md has the five-minute tour.")
+    return 0
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="the whole pipeline on a synthetic 4-camera recording (start here)",
+        description="Simulate a person in front of several uncalibrated cameras, fuse the per-camera "
+        "SMPL-X estimates with the shipped JRN + SRN checkpoint through the same code as the live fusion "
+        "node, and write an MCAP, a contact sheet PNG and the error table (single view vs fused, by "
+        "number of cameras). Everything runs on the embedded defaults: no model files needed.",
+    )
+    p.add_argument("--out", default="muc_demo", help="output folder (default: %(default)s)")
+    p.add_argument("--cameras", type=int, default=4, choices=range(1, 9), metavar="N",
+                   help="number of cameras, 1-8 (default: %(default)s)")
+    p.add_argument("--seconds", type=float, default=4.0, help="length of the recording (default: %(default)s)")
+    p.add_argument("--fps", type=float, default=15.0, help="camera rate, Hz (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=3, help="scene seed (default: %(default)s)")
+    p.add_argument("--mode", default="jrn+srn", choices=("jrn+srn", "jrn", "average"),
+                   help="fusion mode (default: %(default)s)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
+    p.set_defaults(func=run_demo)
