@@ -1,5 +1,7 @@
 """Training: the loop learns (loss goes down), checkpoints carry config + version, resume continues."""
 
+import copy
+
 import pytest
 import torch
 import yaml
@@ -7,7 +9,9 @@ import yaml
 from muc_ros import __version__
 from muc_ros.body import load_body_model
 from muc_ros.fusion.config import load_train_config, parse_train_config
+from muc_ros.fusion.losses import joint2d_loss, jrn_loss, smplx_loss
 from muc_ros.fusion.model import load_model, read_checkpoint
+from muc_ros.fusion.surface import SurfaceMaps
 from muc_ros.fusion.train import Trainer, random_view_subsets
 
 
@@ -15,18 +19,37 @@ def _config(tmp_path, **stages):
     return parse_train_config({
         "seed": 3, "output": str(tmp_path / "run"), "threads": 1,
         "data": {"train_samples": 64, "val_samples": 8, "num_cameras": 3, "seed": 5, "cache": str(tmp_path / "cache")},
-        "jrn": {"epochs": 3, "batch_size": 16, "lr": 1e-3, **stages.get("jrn", {})},
+        "jrn": {"epochs": 3, "batch_size": 8, "lr": 1e-3, **stages.get("jrn", {})},
         "srn": {"epochs": 2, "batch_size": 16, "lr": 1e-3, "samples": 32, **stages.get("srn", {})},
     })
+
+
+def _losses(model, maps, data):
+    """JRN and SRN training losses on the whole set with every view (fixed, no random subsets)."""
+    with torch.no_grad():
+        d = data.data
+        jrn = model.jrn(d["task_tokens"], d["hand_tokens"], d["camera"], d["pose"], d["mask"])
+        jrn_total = (smplx_loss(jrn.pose, d["gt_pose"]) + joint2d_loss(jrn.pose, d)
+                     + 0.1 * jrn_loss(jrn.weights, d["gt_joints"], d["mask"]))
+        srn = model.srn(maps.views(jrn.pose, d["betas"], d["expression"]), d["task_tokens"], d["camera"], d["betas"],
+                        d["expression"], d["mask"])
+        srn_total = smplx_loss(srn.betas, d["gt_betas"]) + smplx_loss(srn.expression, d["gt_expression"])
+    return float(jrn_total), float(srn_total)
 
 
 def test_training_lowers_the_losses_and_writes_checkpoints(tmp_path):
     body = load_body_model()
     trainer = Trainer(_config(tmp_path), body_model=body, progress=False)
+    train, _ = trainer.datasets()
+    maps = SurfaceMaps(body, trainer.config.model.srn_map_size)
+    initial = copy.deepcopy(trainer.model)
     final = trainer.run()
     h = trainer.history
-    assert h["jrn_3"]["train_total"] < h["jrn_1"]["train_total"]
-    assert h["srn_2"]["train_total"] < h["srn_1"]["train_total"]
+    jrn_before, _ = _losses(initial, maps, train)
+    initial.jrn.load_state_dict(trainer.model.jrn.state_dict())  # the SRN stage starts from the trained JRN
+    _, srn_before = _losses(initial, maps, train)
+    jrn_after, srn_after = _losses(trainer.model, maps, train)
+    assert jrn_after < 0.97 * jrn_before and srn_after < 0.97 * srn_before
     blob = read_checkpoint(final)
     assert blob["muc_ros_version"] == __version__ and blob["stage"] == "done"
     assert blob["train_config"]["data"]["train_samples"] == 64 and "optimizer" not in blob

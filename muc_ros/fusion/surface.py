@@ -29,22 +29,15 @@ class SurfaceMaps:
         needed = np.unique(np.concatenate([v.reshape(-1) for v in vids.values()]))  # (U,)
         local = np.full(body_model.num_vertices, -1, np.int64)
         local[needed] = np.arange(len(needed))
-        # faces around the needed vertices, as a padded (U, K) adjacency into a face subset
+        # the corners of the faces around the needed vertices: (face in the subset, needed vertex)
         corner_face = np.repeat(np.arange(len(faces)), 3)
         corner_vertex = faces.reshape(-1)
         keep = local[corner_vertex] >= 0
-        corner_face, corner_vertex = corner_face[keep], local[corner_vertex[keep]]
-        sub_faces, corner_sub = np.unique(corner_face, return_inverse=True)
-        order = np.argsort(corner_vertex, kind="stable")
-        counts = np.bincount(corner_vertex, minlength=len(needed))
-        slot = np.arange(len(order)) - np.repeat(np.cumsum(counts) - counts, counts)
-        adjacency = np.zeros((len(needed), counts.max()), np.int64)
-        valid = np.zeros((len(needed), counts.max()), bool)
-        adjacency[corner_vertex[order], slot] = corner_sub[order]
-        valid[corner_vertex[order], slot] = True
+        sub_faces, corner_sub = np.unique(corner_face[keep], return_inverse=True)
         self.faces = torch.as_tensor(faces[sub_faces])  # (Fs, 3) full-mesh vertex ids
-        self.adjacency = torch.as_tensor(adjacency)
-        self.valid = torch.as_tensor(valid)
+        self.corner_face = torch.as_tensor(corner_sub)
+        self.corner_vertex = torch.as_tensor(local[corner_vertex[keep]])
+        self.num_needed = len(needed)
         self.lookup = {m: (torch.as_tensor(local[vids[m]]), getattr(mapper, f"{m}_bary").float(), getattr(mapper, f"{m}_texel"))
                        for m in _MAPS}
 
@@ -52,7 +45,8 @@ class SurfaceMaps:
         """vertices (N, V, 3) metres -> (N, 6, S, S) body and face UV normal maps."""
         tri = vertices[:, self.faces]  # (N, Fs, 3, 3)
         face_normals = torch.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0], dim=-1)
-        vn = (face_normals[:, self.adjacency] * self.valid[None, :, :, None]).sum(2)  # (N, U, 3)
+        vn = vertices.new_zeros(vertices.shape[0], self.num_needed, 3).index_add(1, self.corner_vertex,
+                                                                                 face_normals[:, self.corner_face])
         vn = vn / vn.norm(dim=-1, keepdim=True).clamp_min(1e-12)
         n, s = vertices.shape[0], self.map_size
         out = []
