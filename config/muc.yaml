@@ -68,7 +68,9 @@
                                 #   period): a complete set goes out at once (0 = wait one frame)
     max_future: 1.0             # views stamped further ahead of the node's clock are dropped
     # fusion
-    fusion_checkpoint: ""       # fusion network checkpoint ("" = the shipped default)
+    encoder: simulated          # encoder backend of the views: simulated | smplerx | landmarks; picks
+                                #   the shipped fusion checkpoint for its tokens when fusion_checkpoint is ""
+    fusion_checkpoint: ""       # fusion network checkpoint ("" = the one shipped for `encoder`)
     body_model_path: ""         # SMPL-X .npz ("" = the embedded default body model)
     fusion_mode: jrn+srn        # jrn+srn | jrn | average
     device: cpu                 # cpu | cuda | cuda:<index>

@@ -77,7 +77,8 @@ def metrics_markdown(rows: Dict[str, Dict[str, float]], frames: int) -> List[str
     return lines
 
 
-def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model) -> Path:
+def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
+                  errors: Dict[str, Dict[str, float]]) -> Path:
     """Contact sheet of the middle fused frame (see muc_ros.eval.contact_sheet)."""
     from muc_ros.eval.contact_sheet import CameraPanel, write_contact_sheet
 
@@ -111,7 +112,7 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model) -
         binning = max(1, int(info.binning_x))
         K[:2] /= binning
         panels.append(CameraPanel(camera, images[camera], K, estimates[camera].params))
-    write_contact_sheet(str(out_png), panels, body, truth.for_camera(body.reference_camera_id), body_model)
+    write_contact_sheet(str(out_png), panels, body, truth.for_camera(body.reference_camera_id), body_model, errors)
     return out_png
 
 
@@ -134,7 +135,7 @@ def run_demo(args: argparse.Namespace) -> int:
     frames = int(round(args.seconds * args.fps))
     with tqdm(total=frames, unit="frame", desc="sim") as bar:
         write_sim_bag(recording, num_cameras=args.cameras, seconds=args.seconds, fps=args.fps, seed=args.seed,
-                      overwrite=True, progress=bar.update)
+                      image_size=(480, 360), overwrite=True, progress=bar.update)
 
     print(f"[2/3] fusing the views offline ({args.mode}) -> {fused_bag}")
     pipeline = FusionPipeline.create(mode=args.mode)
@@ -153,7 +154,7 @@ def run_demo(args: argparse.Namespace) -> int:
     table = metrics_markdown(rows, frames)
     (out / "demo_metrics.md").write_text("\n".join(table) + "\n", encoding="utf-8")
     print("\n".join(table))
-    sheet = contact_sheet(recording, fused_bag, out / "contact_sheet.png", body_model)
+    sheet = contact_sheet(recording, fused_bag, out / "contact_sheet.png", body_model, rows)
 
     print(f"\ndone in {time.perf_counter() - started:.0f} s. Files in {out}/:")
     print(f"  {recording.name}/          the synthetic recording (images, camera info, view estimates, ground truth)")

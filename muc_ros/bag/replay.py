@@ -21,9 +21,8 @@ import yaml
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import DEFAULT_QOS, BagError, BagReader, BagWriter, TopicSummary
-from muc_ros.fusion.body_io import run_body
 from muc_ros.ros.diagnostics import NodeStats
-from muc_ros.ros.fusion_core import FusionCore, FusionSettings
+from muc_ros.ros.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
 from muc_ros.ros.params import FUSION_PARAMS, ParameterError, validate_fusion
 from muc_ros.types import BodyGroundTruth, BodyMesh, FusedBody, ImageFrame, InvalidInput, SmplxParams, ViewEstimate
 
@@ -69,8 +68,8 @@ def _flatten(tree: Dict[str, Any], prefix: str = "") -> Dict[str, Any]:
     return out
 
 
-def replay_settings(params: Dict[str, Any], view_topics: Sequence[str]) -> FusionSettings:
-    """The fusion node's settings from its parameter defaults, updated with `params`.
+def replay_values(params: Dict[str, Any], view_topics: Sequence[str]) -> Dict[str, Any]:
+    """The fusion node's parameter values: its defaults updated with `params`, validated.
 
     view_topics (the bag's ViewEstimate topics) are used unless params name view_topics; relative
     names there are taken from the root namespace, as a node started without a namespace would.
@@ -82,7 +81,7 @@ def replay_settings(params: Dict[str, Any], view_topics: Sequence[str]) -> Fusio
     values.update(params)
     values["view_topics"] = ["/" + t.lstrip("/") for t in params["view_topics"]] if "view_topics" in params \
         else list(view_topics)
-    return FusionSettings.from_params(validate_fusion(values))
+    return validate_fusion(values)
 
 
 @dataclass
@@ -167,10 +166,11 @@ class _ImageEncoder:
             from muc_ros.encoder.base import create_backend
 
             options: Dict[str, Any] = {}
+            if self.backend_name in ("simulated", "landmarks"):  # both take the rig's CameraInfo intrinsics
+                options["intrinsics"] = {cam: tuple(float(v) for v in (i.k[0], i.k[4], i.k[2], i.k[5]))
+                                         for cam, i in self.infos.items() if C.camera_info_intrinsics(i) is not None}
             if self.backend_name == "simulated":
-                intrinsics = {cam: tuple(float(v) for v in (i.k[0], i.k[4], i.k[2], i.k[5]))
-                              for cam, i in self.infos.items() if C.camera_info_intrinsics(i) is not None}
-                options = {"seed": self.seed, "intrinsics": intrinsics}
+                options["seed"] = self.seed
             self._backend = create_backend(self.backend_name, **options)
         return self._backend
 
@@ -206,7 +206,10 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             raise BagError(f"{in_path}: the bag holds no messages")
         inputs, input_topics = _select_inputs(in_path, topics, inputs)
         view_topics = input_topics if inputs == "views" else [f"/{_namespace(t)}/view_estimate" for t in input_topics]
-        settings = replay_settings(params, view_topics)
+        if inputs == "images":
+            params.setdefault("encoder", encoder)  # the fusion checkpoint made for that encoder's tokens
+        values = replay_values(params, view_topics)
+        settings = FusionSettings.from_params(values)
         missing = [t for t in settings.view_topics if inputs == "views" and t not in input_topics]
         if missing:
             raise BagError(f"{in_path}: view topics {', '.join(missing)} (from the parameters) are not in the bag")
@@ -214,8 +217,9 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
         gt_topics = [t.name for t in topics if t.msgtype == GROUND_TRUTH_TYPE]
         info_topics = [t.name for t in topics if t.msgtype == CAMERA_INFO_TYPE] if inputs == "images" else []
         if pipeline is None:
-            pipeline = _create_pipeline(params)
+            pipeline = create_pipeline(values)
         body_model = pipeline.body_model
+        pose_body, region, parents = body_model_info(body_model)
         result = ReplayResult(output=out_path, inputs=inputs, view_topics=settings.view_topics,
                               stats=NodeStats("replay"), body_model=body_model)
         for message in reader.messages(gt_topics):
@@ -237,31 +241,13 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             writer.add_topic(MARKERS_TOPIC, MARKERS_TYPE)
             sink = _BagSink(writer, result)
             core = FusionCore(settings, pipeline, sink, result.stats, warn=lambda key, message: None,
-                              pose_body=lambda p: _pose(body_model, p),
-                              vertex_region=body_model.vertex_region.cpu().numpy(),
-                              parents=body_model.parents.cpu().numpy())
+                              pose_body=pose_body, vertex_region=region, parents=parents)
             encoder_ = _ImageEncoder(encoder, encoder_seed, result.ground_truth, infos) if inputs == "images" else None
             _run(reader, writer, core, sink, encoder_, dict(zip(input_topics, view_topics)), copied, progress)
         result.wall_s = time.perf_counter() - started
         result.bag_s = reader.duration_ns / 1e9
         result.dropped = Counter(result.stats.drops) + Counter({f"sync_{k}": v for k, v in core.sync.drops.items()})
     return result
-
-
-def _create_pipeline(params: Dict[str, Any]):
-    """The FusionPipeline the fusion node creates from the same parameters."""
-    from muc_ros.fusion.pipeline import FusionPipeline
-
-    values = {spec.name: spec.default for spec in FUSION_PARAMS}
-    values.update(params)
-    return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
-                                 body_model_path=values["body_model_path"] or None,
-                                 mode=values["fusion_mode"], device=values["device"])
-
-
-def _pose(body_model, params: SmplxParams):
-    out = run_body(body_model, [params])
-    return out.vertices[0].numpy(), out.joints[0].numpy()
 
 
 def _on_input(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: Optional[_ImageEncoder], topic: str,

@@ -224,3 +224,25 @@ class FusionCore:
         statuses = self.stats.report(now_ns, extra_drops={f"sync_{k}": v for k, v in self.sync.drops.items()})
         statuses[1].values["pending_views"] = str(self.sync.pending())
         return statuses
+
+
+def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:
+    """(pose_body, vertex_region (V,), parents (J,)) of a muc_ros.body BodyModel."""
+    from muc_ros.fusion.body_io import run_body
+
+    def pose_body(params: SmplxParams):
+        out = run_body(model, [params])
+        return out.vertices[0].numpy(), out.joints[0].numpy()
+
+    return pose_body, model.vertex_region.numpy(), model.parents.numpy()
+
+
+def create_pipeline(values: Dict[str, Any]):
+    """The FusionPipeline the fusion parameters ask for (checkpoint '' = the one shipped for the views'
+    encoder backend, body model '' = the embedded default)."""
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
+                                 body_model_path=values["body_model_path"] or None,
+                                 mode=values["fusion_mode"], device=values["device"],
+                                 encoder_name=values["encoder"])

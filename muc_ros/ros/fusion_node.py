@@ -22,33 +22,13 @@ from visualization_msgs.msg import MarkerArray
 
 from muc_ros.ros import convert
 from muc_ros.ros.diagnostics import NodeStats, ThrottledLog
-from muc_ros.ros.fusion_core import FusionCore, FusionSettings, PoseBody
+from muc_ros.ros.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
 from muc_ros.ros.node_params import declare, qos
 from muc_ros.ros.params import FUSION_PARAMS, validate_fusion
 from muc_ros.ros.spin import run_nodes
 from muc_ros.types import BodyMesh, FusedBody, InvalidInput, SmplxParams
 
 TICK_PERIOD_S = 0.01  # how often silent cameras are checked for (partial sets), seconds
-
-
-def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:
-    """(pose_body, vertex_region (V,), parents (J,)) of a muc_ros.body BodyModel."""
-    from muc_ros.fusion.body_io import run_body
-
-    def pose_body(params: SmplxParams):
-        out = run_body(model, [params])
-        return out.vertices[0].numpy(), out.joints[0].numpy()
-
-    return pose_body, model.vertex_region.numpy(), model.parents.numpy()
-
-
-def create_pipeline(values: Dict[str, Any]):
-    """The FusionPipeline the parameters ask for (checkpoint / body model '' = shipped defaults)."""
-    from muc_ros.fusion.pipeline import FusionPipeline
-
-    return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
-                                 body_model_path=values["body_model_path"] or None,
-                                 mode=values["fusion_mode"], device=values["device"])
 
 
 class FusionNode(Node):

@@ -109,7 +109,9 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
               allowed="a number >= 0 (seconds), below the cameras' frame period"),
     ParamSpec("max_future", 1.0, "views stamped further than this ahead of the node's clock are dropped, "
               "seconds", check=_positive, allowed="a number > 0 (seconds)"),
-    ParamSpec("fusion_checkpoint", "", "fusion network checkpoint ('' = the shipped default)"),
+    ParamSpec("encoder", "simulated", "encoder backend the views come from: picks the shipped fusion checkpoint "
+              "made for its token space when fusion_checkpoint is ''", choices=tuple(backend_names())),
+    ParamSpec("fusion_checkpoint", "", "fusion network checkpoint ('' = the one shipped for `encoder`)"),
     ParamSpec("body_model_path", "", "SMPL-X model file (.npz) ('' = the embedded default body model)"),
     ParamSpec("fusion_mode", "jrn+srn", "how views are fused", choices=FUSION_MODES),
     ParamSpec("device", "cpu", "torch device of the fusion network",
