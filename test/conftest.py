@@ -26,6 +26,9 @@ def ros_domain_env() -> dict:
         ROS_DOMAIN_ID=str(domain),
         ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
         PYTHONUNBUFFERED="1",
+        # UDP on loopback: Fast DDS's shared-memory transport was seen to lose reliable samples when a
+        # subscriber process stalls for a moment on this 2-core machine
+        FASTDDS_BUILTIN_TRANSPORTS="UDPv4",
     )
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env

@@ -136,22 +136,49 @@ def test_replay_from_images_reproduces_the_simulated_estimates(tmp_path, image_b
         replay_bag(tmp_path / "views_only.mcap", tmp_path / "x.mcap", pipeline=pipeline, inputs="images")
 
 
-def test_silent_camera_gives_partial_sets(tmp_path, views_bag, pipeline):
+def _gapped(views_bag, path):
+    """views_bag with cam2 silent after its third view: sets of 3, 3, 3, 2, 2, 2 views."""
     with BagReader(views_bag) as r:
         late = sorted({m.log_time_ns for m in r.messages(["/cam2/view_estimate"])})[3:]
-    gapped = tmp_path / "gapped.mcap"
-    with BagReader(views_bag) as r, BagWriter(gapped) as w:
+    with BagReader(views_bag) as r, BagWriter(path) as w:
         for t in r.topics:
             w.add_topic(t.name, t.msgtype, qos=t.qos)
         for m in r.messages():
             if not (m.topic == "/cam2/view_estimate" and m.log_time_ns in late):
                 w.write(m.topic, m.log_time_ns, m.data)
+    return path
+
+
+def test_silent_camera_gives_partial_sets(tmp_path, views_bag, pipeline):
+    gapped = _gapped(views_bag, tmp_path / "gapped.mcap")
     result = replay_bag(gapped, tmp_path / "out", pipeline=pipeline)
     fused = [C.fused_from_msg(m) for m in _decoded(tmp_path / "out", "/fused_body")]
     assert len(fused) == 6 and result.stats.counters["partial_sets"] == 3
     assert [len(b.camera_ids) for b in fused] == [3, 3, 3, 2, 2, 2]
     with pytest.raises(ParameterError, match="min_views"):
         replay_bag(gapped, tmp_path / "bad", pipeline=pipeline, params={"min_views": 0})
+
+
+def test_batched_replay_writes_what_one_set_at_a_time_writes(tmp_path, views_bag, body_model):
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    srn = FusionPipeline.create(body_model=body_model)  # jrn+srn: padding reaches the SRN
+    gapped = _gapped(views_bag, tmp_path / "gapped.mcap")
+    runs = {}
+    for batch in (1, 4):  # batches of 3, 3, 3, 2 views (padded to 3) and 2, 2
+        result = replay_bag(gapped, tmp_path / f"b{batch}.mcap", pipeline=srn, batch_size=batch)
+        runs[batch] = result, _topics(tmp_path / f"b{batch}.mcap")[0]
+    (one, one_out), (many, many_out) = runs[1], runs[4]
+    assert many.fused == one.fused == 6 and many.stats.counters == one.stats.counters
+    assert set(many_out) == set(one_out)
+    for topic in one_out:  # every output at the same log time, in the same order
+        assert [m.log_time_ns for m in many_out[topic]] == [m.log_time_ns for m in one_out[topic]], topic
+    for a, b in zip(one.bodies, many.bodies):
+        assert (a.stamp_ns, a.camera_ids, a.reference_camera_id) == (b.stamp_ns, b.camera_ids, b.reference_camera_id)
+        for name in C.SMPLX_FIELDS:
+            np.testing.assert_allclose(getattr(b.params, name), getattr(a.params, name), atol=1e-5)
+        np.testing.assert_allclose(b.betas_weights, a.betas_weights, atol=1e-5)
+    assert [len(b.camera_ids) for b in many.bodies] == [3, 3, 3, 2, 2, 2]
 
 
 def test_bad_views_are_dropped_and_counted(tmp_path, views_bag, pipeline):

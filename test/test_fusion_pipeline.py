@@ -76,6 +76,35 @@ def test_nan_views_are_masked_and_reported(body, checkpoint, views, mode):
         pipe.fuse([], "cam0", 9)
 
 
+@pytest.mark.parametrize("mode", ["average", "jrn", "jrn+srn"])
+def test_fuse_many_gives_each_set_what_fuse_gives_it_alone(body, checkpoint, mode):
+    pipe = FusionPipeline.create(checkpoint=checkpoint, body_model=body, mode=mode)
+    samples = [s.views for s in generate_samples(body, 3, 4, seed=5)]
+    nan = dataclasses.replace(samples[2][1], params=dataclasses.replace(samples[2][1].params,
+                                                                        betas=np.full(10, np.nan, np.float32)))
+    sets = [(samples[0], "cam1", 10), (samples[1][2:3], "cam0", 20),  # 4 views; 1 view (padded with 3)
+            ([samples[2][0], nan, samples[2][3]], "cam3", 30)]        # a NaN view masked: 2 left, padded
+    many = pipe.fuse_many(sets)
+    assert len(many) == 3
+    for (views, ref, stamp), got in zip(sets, many):
+        one = pipe.fuse(views, ref, stamp)
+        assert (got.body.stamp_ns, got.body.reference_camera_id, got.body.frame_id, got.body.camera_ids, got.masked) \
+            == (one.body.stamp_ns, one.body.reference_camera_id, one.body.frame_id, one.body.camera_ids, one.masked)
+        for name in ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "betas",
+                     "expression", "transl"):
+            assert np.allclose(getattr(got.body.params, name), getattr(one.body.params, name), atol=1e-5), name
+        for name in ("joint_weights", "betas_weights", "expression_weights"):
+            assert getattr(got.body, name).shape == getattr(one.body, name).shape == (len(one.body.camera_ids),
+                                                                                         getattr(one.body, name).shape[1])
+            assert np.allclose(getattr(got.body, name), getattr(one.body, name), atol=1e-5), name
+        assert np.allclose(got.vertices, one.vertices, atol=1e-5) and np.allclose(got.joints, one.joints, atol=1e-5)
+    assert many[2].masked == {"cam1": "not_finite"} and many[1].body.camera_ids == ["cam2"]
+    assert np.array_equal(many[1].body.params.betas, samples[1][2].params.betas)  # one view: itself, padding unseen
+    with pytest.raises(InvalidInput, match="no valid view"):
+        pipe.fuse_many([sets[0], ([nan], "cam1", 40)])
+    assert pipe.fuse_many([]) == []
+
+
 def test_average_mode_is_the_plain_mean(body, views):
     pipe = FusionPipeline.create(mode="average", body_model=body)
     out = pipe.fuse(views[:3], "cam0", 1)

@@ -39,7 +39,24 @@ class Sink:
         self.marker_bytes.append(cdr)
 
 
-def make_core(pipeline=None, **overrides):
+class BatchingFakePipeline(FakePipeline):
+    """FakePipeline with the batched interface: prepare checks, fuse_prepared fuses a batch."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.batches: List[int] = []
+
+    def prepare(self, views, reference_camera_id, stamp_ns):
+        if stamp_ns == self.invalid_on_stamp:
+            raise InvalidInput("no valid view", "no_valid_view")
+        return list(views), reference_camera_id, stamp_ns
+
+    def fuse_prepared(self, sets):
+        self.batches.append(len(sets))
+        return [self.fuse(*s) for s in sets]
+
+
+def make_core(pipeline=None, batch_size=1, emit_clock=None, **overrides):
     values = {spec.name: spec.default for spec in FUSION_PARAMS}
     values.update({"view_topics": TOPICS, "min_views": 2})
     values.update(overrides)
@@ -49,7 +66,8 @@ def make_core(pipeline=None, **overrides):
     warnings = []
     sink = Sink()
     core = FusionCore(settings, pipeline, sink, NodeStats("fusion_node"), lambda k, m: warnings.append((k, m)),
-                      pose_body=pose_body, vertex_region=region, parents=parents)
+                      pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
+                      emit_clock=emit_clock)
     return core, sink, pipeline, warnings
 
 
@@ -202,3 +220,49 @@ def test_reject_counts_invalid_input_reason():
     _, _, drops = core.report(S)
     assert drops.values["drops.not_finite"] == "1"
     assert "NaN" in warnings[-1][1]
+
+
+def test_batched_core_emits_what_the_live_core_emits_in_the_same_order():
+    outputs = {}
+    for batch in (1, 8):
+        clocks = []
+        core, sink, pipe, _ = make_core(pipeline=BatchingFakePipeline(), batch_size=batch, emit_clock=clocks.append,
+                                        mesh_rate=15.0, marker_rate=10.0, **{"smoothing.enabled": True})
+        feed_frames(core, 60, skip=lambda k, c: c == 3 and k >= 30)  # 30 full sets, then 30 partial ones
+        if batch > 1:
+            assert len(sink.bodies) == 56 and pipe.batches == [8] * 7  # 4 sets still queued
+        core.flush()
+        core.flush()  # nothing left: a no-op
+        _, output, _ = core.report(S + 60 * 33_333_333 + 2 * S)
+        outputs[batch] = sink, clocks, {k: output.values[k] for k in ("sets_fused", "partial_sets")}
+        if batch > 1:
+            assert pipe.batches == [8] * 7 + [4]
+    (live, live_clocks, live_counts), (batched, batched_clocks, batched_counts) = outputs[1], outputs[8]
+    assert len(batched.bodies) == 60 and batched_counts == live_counts == {"sets_fused": "60", "partial_sets": "30"}
+    assert batched_clocks == live_clocks  # each set's outputs at the clock its set was completed
+    for a, b in zip(live.bodies, batched.bodies):
+        assert (a.stamp_ns, a.camera_ids, a.frame_id) == (b.stamp_ns, b.camera_ids, b.frame_id)
+        np.testing.assert_array_equal(a.params.transl, b.params.transl)  # smoothed in the same order
+    assert [m.stamp_ns for m in live.meshes] == [m.stamp_ns for m in batched.meshes]
+    assert live.marker_bytes == batched.marker_bytes
+
+
+def test_batched_core_drops_bad_sets_alone_and_counts_a_failed_batch_per_set():
+    probe, _, _, _ = make_core()
+    rows = feed_frames(probe, 12, seed=3)
+    pipe = BatchingFakePipeline(fail_on_stamp=rows[1]["cam0"], invalid_on_stamp=rows[7]["cam0"])
+    core, sink, _, warnings = make_core(pipeline=pipe, batch_size=4)
+    feed_frames(core, 12, seed=3)
+    core.flush()
+    assert pipe.batches == [4, 4, 3]  # the invalid set never reached a batch
+    assert [b.stamp_ns for b in sink.bodies] == [r["cam0"] for k, r in enumerate(rows) if k >= 4 and k != 7]
+    _, _, drops = core.report(rows[-1]["cam0"])
+    assert drops.values["drops.fusion_error"] == "4" and drops.values["drops.fusion_no_valid_view"] == "1"
+    assert any("fake pipeline failure" in m for _, m in warnings)
+
+
+def test_batching_needs_a_batching_pipeline():
+    with pytest.raises(ValueError, match="prepare / fuse_prepared"):
+        make_core(batch_size=4)
+    with pytest.raises(ValueError, match="batch_size"):
+        make_core(pipeline=BatchingFakePipeline(), batch_size=0)

@@ -25,6 +25,8 @@ CAMS = ["cam0", "cam1", "cam2", "cam3"]
 FUSION = {
     "view_topics": [f"{c}/view_estimate" for c in CAMS], "min_views": 2, "slop": 0.02, "max_wait": 0.1,
     "min_period": 0.02, "fusion_mode": "average", "mesh_rate": 0.0, "marker_rate": 0.0, "diagnostics_period": 0.5,
+    # deep queues: a process stalled for a moment on this 2-core machine must not lose views
+    "qos.depth": 100,
 }
 PY = sys.executable
 
@@ -78,9 +80,10 @@ def received_sets(bodies: List[dict]) -> List[Dict[str, int]]:
 
 def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothing(tmp_path, ros_domain_env):
     other_env = dict(ros_domain_env, ROS_DOMAIN_ID=str((int(ros_domain_env["ROS_DOMAIN_ID"]) + 50) % 232))
-    # a generous max_wait: on a loaded machine DDS delivery may lag, and complete sets go out at once anyway
+    # max_wait far beyond any stall of a process on this 2-core machine: a stalled fusion node would
+    # otherwise fuse the views it has taken so far as a partial set, which depends on timing, not stamps
     with ProcessGroup(tmp_path) as g:
-        start_fusion_and_recorder(g, ros_domain_env, max_wait=0.5)
+        start_fusion_and_recorder(g, ros_domain_env, max_wait=5.0)
         start_fusion_and_recorder(g, other_env, tag="_other")
         g.wait_for("fusion", "fusing 4 views", 60)
         g.wait_for("fusion_other", "fusing 4 views", 60)
@@ -93,7 +96,7 @@ def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothi
         assert g.stop("fusion_other") == 0
         g.stop("recorder")
         g.stop("recorder_other")
-    expected = offline_sets(tmp_path, max_wait=0.5)
+    expected = offline_sets(tmp_path, max_wait=5.0)
     bodies = [b for b in read_jsonl(tmp_path / "bodies.jsonl") if "camera_ids" in b]
     assert len(expected) == int(5.5 * 30)
     assert all(len(s) == 4 for s in expected)

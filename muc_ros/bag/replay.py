@@ -2,7 +2,10 @@
 
 Messages are taken in log-time order and go through the fusion node's own core
 (muc_ros.ros.fusion_core.FusionCore: validation, synchroniser, FusionPipeline, smoothing, output
-rate limits) with the bag's log time as the clock, where the live node uses its node clock. With ViewEstimate topics in the bag only fusion runs; with images only, an
+rate limits) with the bag's log time as the clock, where the live node uses its node clock. Unlike
+the node, which fuses each set as it completes, replay fuses the sets in batches (FusionCore
+batch_size; FusionPipeline.fuse_prepared): several times the throughput, the same outputs in the same
+order (to float rounding). With ViewEstimate topics in the bag only fusion runs; with images only, an
 encoder backend turns every image into a ViewEstimate first (the simulated backend reads the true
 body from the bag's ground-truth topic). The output bag holds the inputs used plus FusedBody, the
 mesh and the RViz markers, each written at the log time its synchronised set was completed.
@@ -37,6 +40,8 @@ MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 FUSED_TOPIC = "/fused_body"
 MESH_TOPIC = "/mesh"
 MARKERS_TOPIC = "/markers"
+#: synchronised sets fused per batch offline (~1 s of a 30 Hz rig)
+REPLAY_BATCH = 32
 
 
 def load_params_file(path: Path | str, node_name: str = "fusion_node") -> Dict[str, Any]:
@@ -133,11 +138,15 @@ def _select_inputs(path: Path, topics: Sequence[TopicSummary], kind: str) -> Tup
 
 
 class _BagSink:
-    """FusionCore's outputs written into the output bag at the current bag time."""
+    """FusionCore's outputs written into the output bag at now_ns: the bag time at which their set
+    was completed (FusionCore's emit_clock sets it)."""
 
     def __init__(self, writer: BagWriter, result: ReplayResult):
         self.writer, self.result = writer, result
         self.now_ns = 0
+
+    def at(self, now_ns: int) -> None:
+        self.now_ns = now_ns
 
     def fused_body(self, body: FusedBody) -> None:
         self.writer.write_msg(FUSED_TOPIC, self.now_ns, C.fused_to_msg(body))
@@ -187,7 +196,8 @@ class _ImageEncoder:
 
 def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[str, Any]] = None,
                pipeline=None, inputs: str = "auto", encoder: str = "simulated", encoder_seed: int = 0,
-               overwrite: bool = False, progress: Optional[Callable[[int, int], None]] = None) -> ReplayResult:
+               overwrite: bool = False, progress: Optional[Callable[[int, int], None]] = None,
+               batch_size: int = REPLAY_BATCH) -> ReplayResult:
     """Run the fusion node's pipeline over the bag at `in_path`; write `out_path` (directory or .mcap).
 
     params: fusion node parameters (muc_ros.ros.params.FUSION_PARAMS names) over their defaults.
@@ -195,7 +205,8 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
     poses the smoothed mesh and colours the markers.
     inputs: 'views' (fuse the ViewEstimate topics), 'images' (run the encoder on the Image topics
     first) or 'auto' (views when the bag has them). encoder, encoder_seed: backend for images. progress(n, total) gets the number of
-    messages handled since its last call and the number the replay reads in all. Raises BagError for bags that cannot be used (nothing is left at
+    messages handled since its last call and the number the replay reads in all. batch_size: synchronised sets fused
+    together (1 = one at a time, as the live node). Raises BagError for bags that cannot be used (nothing is left at
     out_path then) and ParameterError for bad parameters.
     """
     in_path, out_path = Path(in_path), Path(out_path)
@@ -241,9 +252,10 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             writer.add_topic(MARKERS_TOPIC, MARKERS_TYPE)
             sink = _BagSink(writer, result)
             core = FusionCore(settings, pipeline, sink, result.stats, warn=lambda key, message: None,
-                              pose_body=pose_body, vertex_region=region, parents=parents)
+                              pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
+                              emit_clock=sink.at)
             encoder_ = _ImageEncoder(encoder, encoder_seed, result.ground_truth, infos) if inputs == "images" else None
-            _run(reader, writer, core, sink, encoder_, dict(zip(input_topics, view_topics)), copied, progress)
+            _run(reader, writer, core, encoder_, dict(zip(input_topics, view_topics)), copied, progress)
         result.wall_s = time.perf_counter() - started
         result.bag_s = reader.duration_ns / 1e9
         result.dropped = Counter(result.stats.drops) + Counter({f"sync_{k}": v for k, v in core.sync.drops.items()})
@@ -268,12 +280,13 @@ def _on_input(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: O
     core.on_view(topic, view, message.log_time_ns)
 
 
-def _run(reader: BagReader, writer: BagWriter, core: FusionCore, sink: _BagSink, encoder: Optional[_ImageEncoder],
+def _run(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: Optional[_ImageEncoder],
          view_topic_of: Dict[str, str], copied: List[str], progress: Optional[Callable[[int, int], None]]) -> None:
     total = sum(t.count for t in reader.topics if t.name in copied)
     handled = 0
+    now_ns = 0
     for message in reader.messages(copied):
-        sink.now_ns = message.log_time_ns
+        now_ns = message.log_time_ns
         writer.write(message.topic, message.log_time_ns, message.data)
         topic = view_topic_of.get(message.topic)
         if topic is not None:
@@ -285,7 +298,7 @@ def _run(reader: BagReader, writer: BagWriter, core: FusionCore, sink: _BagSink,
         handled += 1
         if progress is not None and handled % 64 == 0:
             progress(64, total)
-    sink.now_ns += core.settings.max_wait_ns
-    core.tick(sink.now_ns)
+    core.tick(now_ns + core.settings.max_wait_ns)  # the last sets, partial ones included, then the last batch
+    core.flush()
     if progress is not None:
         progress(handled % 64, total)

@@ -1,9 +1,11 @@
 """Offline replay speed: a 4-camera, 30 Hz ViewEstimate bag through `muc-ros replay` (fusion only).
 
 The baseline is real time (the bag's duration): ratio = bag seconds / wall seconds is the
-multiple of real time (target >= 5x). Measured alongside, on the same synchronised sets: the
-fusion pipeline alone (FusionPipeline.fuse per set, no bag, no synchroniser, no outputs), which
-bounds what replay can reach, and replay without mesh and markers (mesh_rate = marker_rate = 0).
+multiple of real time (target >= 5x). Replay fuses the synchronised sets in batches
+(muc_ros.bag.replay.REPLAY_BATCH); measured alongside: replay with mesh and markers off
+(mesh_rate = marker_rate = 0), replay one set at a time as the live node fuses (batch_size 1),
+and, on the same synchronised sets without bag, synchroniser or outputs, the fusion pipeline alone
+batched (FusionPipeline.fuse_many) and one set at a time (fuse), which bound what replay can reach.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from muc_ros.bench import BenchRow
 CAMERAS = 4
 FPS = 30.0
 TARGET = ">= 5x real time"
+FUSED_ONLY = {"marker_rate": 0.0, "mesh_rate": 0.0}
 
 
 def _pipeline(body_model):
@@ -33,7 +36,7 @@ def _pipeline(body_model):
 def run(quick: bool) -> List[BenchRow]:
     from muc_ros.bag import convert as C
     from muc_ros.bag.io import BagReader
-    from muc_ros.bag.replay import replay_bag
+    from muc_ros.bag.replay import REPLAY_BATCH, replay_bag
     from muc_ros.bag.sim_bag import write_sim_bag
     from muc_ros.body import load_body_model
 
@@ -46,13 +49,16 @@ def run(quick: bool) -> List[BenchRow]:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "views.mcap"
         write_sim_bag(bag, num_cameras=CAMERAS, seconds=seconds, fps=FPS, seed=0, images=False, body_model=body_model)
-        replay_bag(bag, Path(tmp) / "warmup.mcap", pipeline=pipeline,
-                   params={"marker_rate": 0.0, "mesh_rate": 0.0, "view_topics": ["cam0/view_estimate"]})
-        for case, params in (("replay, default outputs (body, mesh 15 Hz, markers 10 Hz)", {}),
-                             ("replay, fused_body only (mesh_rate = marker_rate = 0)",
-                              {"marker_rate": 0.0, "mesh_rate": 0.0})):
+        replay_bag(bag, Path(tmp) / "warmup.mcap", pipeline=pipeline, params=dict(FUSED_ONLY))
+        for case, params, batch in (
+                (f"replay, default outputs (body, mesh 15 Hz, markers 10 Hz), batches of {REPLAY_BATCH}", {},
+                 REPLAY_BATCH),
+                (f"replay, fused_body only (mesh_rate = marker_rate = 0), batches of {REPLAY_BATCH}", FUSED_ONLY,
+                 REPLAY_BATCH),
+                ("replay, fused_body only, one set at a time (batch_size 1, as the live node)", FUSED_ONLY, 1)):
             t0 = time.perf_counter()
-            result = replay_bag(bag, Path(tmp) / f"out{len(rows)}.mcap", pipeline=pipeline, params=params)
+            result = replay_bag(bag, Path(tmp) / f"out{len(rows)}.mcap", pipeline=pipeline, params=dict(params),
+                                batch_size=batch)
             wall = time.perf_counter() - t0
             rows.append(BenchRow("replay", case, wall, "s", baseline=result.bag_s, baseline_name="real time",
                                  target=TARGET, note=f"{note}; {result.fused} sets"))
@@ -62,10 +68,17 @@ def run(quick: bool) -> List[BenchRow]:
                 view = C.view_from_msg(reader.deserialize(m))
                 sets[view.stamp_ns].append(view)
             bag_s = reader.duration_ns / 1e9
+        ordered = [(views, "cam0", stamp) for stamp, views in sorted(sets.items())]
         t0 = time.perf_counter()
-        for stamp, views in sorted(sets.items()):
-            pipeline.fuse(views, "cam0", stamp)
-        rows.append(BenchRow("replay", "FusionPipeline.fuse alone, same sets (the ceiling)", time.perf_counter() - t0,
-                             "s", baseline=bag_s, baseline_name="real time", target=TARGET,
-                             note=f"{note}; {len(sets)} sets"))
+        for i in range(0, len(ordered), REPLAY_BATCH):
+            pipeline.fuse_many(ordered[i:i + REPLAY_BATCH])
+        rows.append(BenchRow("replay", f"FusionPipeline.fuse_many alone, batches of {REPLAY_BATCH}, same sets "
+                             "(the ceiling)", time.perf_counter() - t0, "s", baseline=bag_s, baseline_name="real time",
+                             target=TARGET, note=f"{note}; {len(sets)} sets"))
+        t0 = time.perf_counter()
+        for views, reference, stamp in ordered:
+            pipeline.fuse(views, reference, stamp)
+        rows.append(BenchRow("replay", "FusionPipeline.fuse alone, one set at a time, same sets",
+                             time.perf_counter() - t0, "s", baseline=bag_s, baseline_name="real time",
+                             target=TARGET, note=f"{note}; {len(sets)} sets"))
     return rows

@@ -2,6 +2,10 @@
 
     pipe = FusionPipeline.create(checkpoint=None, body_model_path=None, mode="jrn+srn", mixing="axis_angle")
     out = pipe.fuse(views, reference_camera_id="cam0", stamp_ns=t)
+    outs = pipe.fuse_many([(views, "cam0", t), ...])   # offline: many sets in one batch, same results
+
+fuse() is fuse_many() of one set. A batch pads every set to its largest view count; the padding is
+masked (weight 0), so each set's result is what it would be alone.
 
 Modes: "average" (plain mean of the views' pose, betas and expression), "jrn" (JRN pose, mean
 betas / expression), "jrn+srn" (JRN pose, SRN betas / expression). Mixing of rotations:
@@ -18,7 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import torch
@@ -27,7 +31,7 @@ from muc_ros.fusion.body_io import run_body
 from muc_ros.fusion.data import fused_pose_of
 from muc_ros.fusion.mixing import MIXING_MODES, mix_rotations, mix_vectors
 from muc_ros.fusion.model import MucFusion, default_checkpoint, load_model
-from muc_ros.fusion.surface import SurfaceMaps
+from muc_ros.fusion.surface import BODY_CHUNK, SurfaceMaps
 from muc_ros.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
 FUSION_MODES = ("average", "jrn", "jrn+srn")
@@ -58,6 +62,18 @@ class BatchFusion:
     expression_weights: torch.Tensor
 
 
+@dataclass
+class PreparedSet:
+    """A checked synchronised set (FusionPipeline.prepare): its valid views (input order), the
+    reference view, the stamp (ns), the masked views (camera_id -> reason), the checks' time (ms)."""
+
+    views: List[ViewEstimate]
+    reference: ViewEstimate
+    stamp_ns: int
+    masked: Dict[str, str]
+    check_ms: float
+
+
 def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:
     """(B, V, k) equal weights over the valid views of mask (B, V)."""
     return (mask.float() / mask.sum(1, keepdim=True).clamp_min(1))[..., None].expand(-1, -1, k)
@@ -77,7 +93,7 @@ def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Di
         jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
         jw, pose = jrn.weights, jrn.pose
     if mode == "jrn+srn":
-        srn = model.srn(maps.views(pose, data["betas"], data["expression"]), data["task_tokens"], data["camera"],
+        srn = model.srn(maps.views(pose, data["betas"], data["expression"], mask), data["task_tokens"], data["camera"],
                         data["betas"], data["expression"], mask)
         bw, ew, betas, expression = srn.betas_weights, srn.expression_weights, srn.betas, srn.expression
     else:
@@ -144,8 +160,9 @@ class FusionPipeline:
                                    f"(the fusion checkpoint's)", "token_shape")
         return v
 
-    def fuse(self, views: Sequence[ViewEstimate], reference_camera_id: str, stamp_ns: int) -> FusionOutput:
-        """Fuse one synchronised set (any number of views >= 1)."""
+    def prepare(self, views: Sequence[ViewEstimate], reference_camera_id: str, stamp_ns: int) -> PreparedSet:
+        """Check one synchronised set: bad and duplicate views are masked (reasons kept), the
+        reference view chosen. Raises InvalidInput (reason "no_valid_view") when no view is left."""
         t0 = time.perf_counter()
         masked: Dict[str, str] = {}
         valid: List[ViewEstimate] = []
@@ -163,40 +180,80 @@ class FusionPipeline:
             detail = ", ".join(f"{k}: {r}" for k, r in masked.items()) or "empty set"
             raise InvalidInput(f"fusion at stamp {stamp_ns}: no valid view ({detail})", "no_valid_view")
         ref = next((v for v in valid if v.camera_id == reference_camera_id), None) or min(valid, key=lambda v: v.camera_id)
-        data = self._stack(valid)
-        with torch.no_grad():
-            fused = fuse_batch(self.model, self.maps, data, self.mode, self.mixing)
-            pose = fused.pose[0].numpy()
-            params = SmplxParams(
-                global_orient=ref.params.global_orient, body_pose=pose[:21].reshape(-1),
-                left_hand_pose=pose[21:36].reshape(-1), right_hand_pose=pose[36:51].reshape(-1), jaw_pose=pose[51],
-                leye_pose=ref.params.leye_pose, reye_pose=ref.params.reye_pose, betas=fused.betas[0].numpy(),
-                expression=fused.expression[0].numpy(), transl=ref.params.transl,
-            ).validated("fused body: ")
-            out = run_body(self.body_model, [params])
-        body = FusedBody(
-            stamp_ns=int(stamp_ns), frame_id=ref.frame_id, params=params, reference_camera_id=ref.camera_id,
-            camera_ids=[v.camera_id for v in valid], view_stamps_ns=[v.stamp_ns for v in valid],
-            joint_weights=fused.joint_weights[0].numpy().astype(np.float32),
-            betas_weights=fused.betas_weights[0].numpy().astype(np.float32),
-            expression_weights=fused.expression_weights[0].numpy().astype(np.float32),
-            fusion_mode=self.mode, latency_ms=(time.perf_counter() - t0) * 1e3,
-        )
-        return FusionOutput(body=body, vertices=out.vertices[0].float().numpy(), joints=out.joints[0].float().numpy(),
-                            faces=self._faces, masked=masked)
+        return PreparedSet(valid, ref, int(stamp_ns), masked, (time.perf_counter() - t0) * 1e3)
 
-    def _stack(self, views: List[ViewEstimate]) -> Dict[str, torch.Tensor]:
-        def t(values) -> torch.Tensor:
-            return torch.as_tensor(np.stack(values)[None], dtype=torch.float32)
+    def fuse(self, views: Sequence[ViewEstimate], reference_camera_id: str, stamp_ns: int) -> FusionOutput:
+        """Fuse one synchronised set (any number of views >= 1)."""
+        return self.fuse_many([(views, reference_camera_id, stamp_ns)])[0]
+
+    def fuse_many(self, sets: Sequence[Tuple[Sequence[ViewEstimate], str, int]]) -> List[FusionOutput]:
+        """Fuse several sets (views, reference_camera_id, stamp_ns) in one batch; outputs in the sets'
+        order, each the same (to float rounding) as fuse() of that set alone. InvalidInput when a set
+        has no valid view (use prepare + fuse_prepared to drop such sets one by one)."""
+        return self.fuse_prepared([self.prepare(*s) for s in sets])
+
+    def fuse_prepared(self, sets: Sequence[PreparedSet]) -> List[FusionOutput]:
+        """Fuse prepared sets as one batch: views padded to the largest set (masked), one network pass,
+        then the body layer BODY_CHUNK bodies at a time. FusedBody.latency_ms: the set's checks plus
+        its share of the batch time."""
+        if not sets:
+            return []
+        t0 = time.perf_counter()
+        with torch.no_grad():
+            fused = fuse_batch(self.model, self.maps, self._stack(sets), self.mode, self.mixing)
+            params = [self._fused_params(s.reference, fused, b) for b, s in enumerate(sets)]
+            bodies = [run_body(self.body_model, params[i:i + BODY_CHUNK]) for i in range(0, len(params), BODY_CHUNK)]
+        vertices = torch.cat([o.vertices for o in bodies]).float().numpy()
+        joints = torch.cat([o.joints for o in bodies]).float().numpy()
+        share_ms = (time.perf_counter() - t0) * 1e3 / len(sets)
+        outputs = []
+        for b, s in enumerate(sets):
+            n = len(s.views)
+            body = FusedBody(
+                stamp_ns=s.stamp_ns, frame_id=s.reference.frame_id, params=params[b],
+                reference_camera_id=s.reference.camera_id, camera_ids=[v.camera_id for v in s.views],
+                view_stamps_ns=[v.stamp_ns for v in s.views],
+                joint_weights=fused.joint_weights[b, :n].numpy().astype(np.float32),
+                betas_weights=fused.betas_weights[b, :n].numpy().astype(np.float32),
+                expression_weights=fused.expression_weights[b, :n].numpy().astype(np.float32),
+                fusion_mode=self.mode, latency_ms=s.check_ms + share_ms,
+            )
+            outputs.append(FusionOutput(body=body, vertices=vertices[b], joints=joints[b], faces=self._faces,
+                                        masked=dict(s.masked)))
+        return outputs
+
+    @staticmethod
+    def _fused_params(ref: ViewEstimate, fused: BatchFusion, b: int) -> SmplxParams:
+        """Set b's fused body: fused pose, betas and expression; root, eyes and translation of its reference view."""
+        pose = fused.pose[b].numpy()
+        return SmplxParams(
+            global_orient=ref.params.global_orient, body_pose=pose[:21].reshape(-1),
+            left_hand_pose=pose[21:36].reshape(-1), right_hand_pose=pose[36:51].reshape(-1), jaw_pose=pose[51],
+            leye_pose=ref.params.leye_pose, reye_pose=ref.params.reye_pose, betas=fused.betas[b].numpy(),
+            expression=fused.expression[b].numpy(), transl=ref.params.transl,
+        ).validated("fused body: ")
+
+    def _stack(self, sets: Sequence[PreparedSet]) -> Dict[str, torch.Tensor]:
+        """Batch tensors (fusion.data keys) of the sets' valid views, padded with zeros to the largest
+        set; mask (B, V) marks the real views."""
+        num = max(len(s.views) for s in sets)
+
+        def t(values_of) -> torch.Tensor:
+            rows = []
+            for s in sets:
+                values = np.stack([values_of(v) for v in s.views])
+                rows.append(np.concatenate([values, np.zeros((num - len(values),) + values.shape[1:], values.dtype)]))
+            return torch.as_tensor(np.stack(rows), dtype=torch.float32)
 
         data = {
-            "mask": torch.ones(1, len(views), dtype=torch.bool),
-            "pose": t([fused_pose_of(v.params) for v in views]),
-            "betas": t([v.params.betas for v in views]),
-            "expression": t([v.params.expression for v in views]),
-            "camera": t([v.camera_estimate for v in views]),
+            "mask": torch.as_tensor([[k < len(s.views) for k in range(num)] for s in sets]),
+            "pose": t(lambda v: fused_pose_of(v.params)),
+            "betas": t(lambda v: v.params.betas),
+            "expression": t(lambda v: v.params.expression),
+            "camera": t(lambda v: v.camera_estimate),
         }
         if self.model is not None:
-            data["task_tokens"] = t([v.task_tokens for v in views])
-            data["hand_tokens"] = t([v.hand_tokens for v in views])
+            data["task_tokens"] = t(lambda v: v.task_tokens)
+            data["hand_tokens"] = t(lambda v: v.hand_tokens)
         return data
+

@@ -24,6 +24,8 @@ from muc_ros.fusion.mixing import mix_vectors, normalise_scores
 
 SHAPE_TOKEN = 0
 MAP_CHANNELS = 6
+#: views per U-Net call: its activations stay in cache (~15% faster per view than 128 at once)
+UNET_CHUNK = 32
 
 
 def _block(cin: int, cout: int) -> nn.Sequential:
@@ -63,7 +65,8 @@ class ConditionalUNet(nn.Module):
         self.head = nn.Conv2d(c1, 2, 1)
 
     def forward(self, maps: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        e1 = self.enc1(maps)
+        # channels-last: the CPU convolutions of these few channels run ~1.3x faster, same sums to rounding
+        e1 = self.enc1(maps.contiguous(memory_format=torch.channels_last))
         e2 = self.down1(e1)
         bottleneck = self.attn(self.down2(e2), cond)
         d1 = self.dec1(torch.cat([self.up1(bottleneck), e2], 1))
@@ -118,10 +121,17 @@ class SurfaceReweighting(nn.Module):
         if betas.shape[-1] != self.num_betas or expression.shape[-1] != self.num_expression:
             raise ValueError(f"SRN: got {betas.shape[-1]} betas and {expression.shape[-1]} expression coefficients, "
                              f"expected {self.num_betas} and {self.num_expression}")
-        flat = lambda x: x.reshape((b * v,) + x.shape[2:])  # noqa: E731
-        weight_maps = self.unet(flat(maps), self.condition(flat(task_tokens), flat(camera)))  # (BV, 2, S, S)
-        logits_b = self.mlp_betas(weight_maps[:, 0].flatten(1)).reshape(b, v, -1)
-        logits_e = self.mlp_expression(weight_maps[:, 1].flatten(1)).reshape(b, v, -1)
+        idx = mask.reshape(-1).nonzero().squeeze(1)  # the valid views: masked ones (padding) are not run
+        flat = lambda x: x.reshape((b * v,) + x.shape[2:])[idx]  # noqa: E731
+        cond = self.condition(flat(task_tokens), flat(camera))
+        weight_maps = torch.cat([self.unet(m, c) for m, c in
+                                 zip(flat(maps).split(UNET_CHUNK), cond.split(UNET_CHUNK))])  # (n, 2, S, S)
+
+        def logits(mlp: nn.Module, channel: int) -> torch.Tensor:  # (B, V, K), 0 where masked
+            out = mlp(weight_maps[:, channel].flatten(1))
+            return out.new_zeros(b * v, out.shape[1]).index_copy(0, idx, out).reshape(b, v, -1)
+
+        logits_b, logits_e = logits(self.mlp_betas, 0), logits(self.mlp_expression, 1)
         wb, we = normalise_scores(logits_b, mask), normalise_scores(logits_e, mask)
         return SrnOutput(betas_weights=wb, expression_weights=we, betas=mix_vectors(betas, wb),
                          expression=mix_vectors(expression, we))

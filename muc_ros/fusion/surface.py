@@ -4,10 +4,15 @@ A map stack is (N, 6, S, S): channels 0-2 the whole-body UV normal map, 3-5 the 
 S x S, exactly what muc_ros.body.uv.UVNormalMapper makes from the mesh. For speed the normals are
 computed only where the maps read them: at the ~1/3 of the vertices that corner a texel's
 triangle, from the faces around those vertices (area-weighted, as the mapper does), instead of
-for the whole mesh. Differentiable with respect to betas and expression (for L_surface).
+for the whole mesh; both sums (faces -> vertex normals, corner normals -> texels) are sparse
+matrix products over a vertex-major (vertices, N * 3) layout. Differentiable with respect to
+betas and expression (for L_surface).
 """
 
 from __future__ import annotations
+
+import warnings
+from typing import Optional
 
 import numpy as np
 import torch
@@ -15,6 +20,22 @@ import torch
 from muc_ros.body.uv import UVNormalMapper
 
 _MAPS = ("body", "face")
+#: bodies per body-layer call: its intermediates stay in cache (per body ~2x faster than 128 at once)
+BODY_CHUNK = 8
+
+
+def _csr(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, shape) -> torch.Tensor:
+    """A float32 CSR matrix; repeated (row, col) entries are summed."""
+    coo = torch.sparse_coo_tensor(torch.as_tensor(np.stack([rows, cols])), torch.as_tensor(values, dtype=torch.float32),
+                                  shape).coalesce()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
+        return coo.to_sparse_csr()
+
+
+def _unit(x: torch.Tensor) -> torch.Tensor:
+    """x (..., 3) scaled to unit length (zero stays zero)."""
+    return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
 
 class SurfaceMaps:
@@ -22,8 +43,8 @@ class SurfaceMaps:
 
     def __init__(self, body_model, map_size: int = 32):
         self.body_model = body_model
-        self.map_size = int(map_size)
-        mapper = UVNormalMapper.from_model(body_model, size=self.map_size, face_size=self.map_size)
+        self.map_size = s = int(map_size)
+        mapper = UVNormalMapper.from_model(body_model, size=s, face_size=s)
         faces = body_model.faces.cpu().numpy().astype(np.int64)
         vids = {m: getattr(mapper, f"{m}_vids").cpu().numpy() for m in _MAPS}
         needed = np.unique(np.concatenate([v.reshape(-1) for v in vids.values()]))  # (U,)
@@ -35,39 +56,52 @@ class SurfaceMaps:
         keep = local[corner_vertex] >= 0
         sub_faces, corner_sub = np.unique(corner_face[keep], return_inverse=True)
         self.faces = torch.as_tensor(faces[sub_faces])  # (Fs, 3) full-mesh vertex ids
-        self.corner_face = torch.as_tensor(corner_sub)
-        self.corner_vertex = torch.as_tensor(local[corner_vertex[keep]])
         self.num_needed = len(needed)
-        self.lookup = {m: (torch.as_tensor(local[vids[m]]), getattr(mapper, f"{m}_bary").float(), getattr(mapper, f"{m}_texel"))
-                       for m in _MAPS}
+        # (U, Fs): vertex normal = sum of the (area-weighted) normals of the faces around it
+        self._vertex_sum = _csr(local[corner_vertex[keep]], corner_sub, np.ones(len(corner_sub)),
+                                (len(needed), len(sub_faces)))
+        # (2 S S, U): texel value = barycentric mix of its triangle's corner normals; rows are the
+        # cells of the body map then the face map, uncovered cells stay zero
+        rows, cols, bary = [], [], []
+        for k, name in enumerate(_MAPS):
+            texel = getattr(mapper, f"{name}_texel").cpu().numpy()
+            rows.append(np.repeat(k * s * s + texel, 3))
+            cols.append(local[vids[name]].reshape(-1))
+            bary.append(getattr(mapper, f"{name}_bary").float().cpu().numpy().reshape(-1))
+        self._texel_mix = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(bary),
+                               (len(_MAPS) * s * s, len(needed)))
 
     def normals_maps(self, vertices: torch.Tensor) -> torch.Tensor:
         """vertices (N, V, 3) metres -> (N, 6, S, S) body and face UV normal maps."""
-        tri = vertices[:, self.faces]  # (N, Fs, 3, 3)
-        face_normals = torch.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0], dim=-1)
-        vn = vertices.new_zeros(vertices.shape[0], self.num_needed, 3).index_add(1, self.corner_vertex,
-                                                                                 face_normals[:, self.corner_face])
-        vn = vn / vn.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-        n, s = vertices.shape[0], self.map_size
-        out = []
-        for name in _MAPS:
-            vids, bary, texel = self.lookup[name]
-            val = (vn[:, vids] * bary.to(vn.dtype)[None, :, :, None]).sum(2)
-            val = val / val.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-            grid = vn.new_zeros(n, s * s, 3).index_copy(1, texel, val)
-            out.append(grid.transpose(1, 2).reshape(n, 3, s, s))
-        return torch.cat(out, 1)
+        n, s, fs = vertices.shape[0], self.map_size, self.faces.shape[0]
+        tri = vertices.transpose(0, 1).index_select(0, self.faces.reshape(-1)).reshape(fs, 3, n, 3)
+        face_normals = torch.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], dim=-1)  # (Fs, N, 3)
+        vn = _unit((self._vertex_sum @ face_normals.reshape(fs, n * 3)).reshape(-1, n, 3))  # (U, N, 3)
+        val = _unit((self._texel_mix @ vn.reshape(-1, n * 3)).reshape(-1, n, 3))  # (2 S S, N, 3)
+        return val.reshape(len(_MAPS), s * s, n, 3).permute(2, 0, 3, 1).reshape(n, 3 * len(_MAPS), s, s)
 
     def __call__(self, pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tensor) -> torch.Tensor:
         """pose (N, 52, 3) rad (fused order), betas (N, NB), expression (N, NE) -> (N, 6, S, S)."""
-        out = self.body_model(body_pose=pose[:, :21].flatten(1), left_hand_pose=pose[:, 21:36].flatten(1),
-                              right_hand_pose=pose[:, 36:51].flatten(1), jaw_pose=pose[:, 51], betas=betas,
-                              expression=expression)
-        return self.normals_maps(out.vertices)
+        chunks = []
+        for i in range(0, max(len(pose), 1), BODY_CHUNK):
+            p, b, e = pose[i:i + BODY_CHUNK], betas[i:i + BODY_CHUNK], expression[i:i + BODY_CHUNK]
+            out = self.body_model(body_pose=p[:, :21].flatten(1), left_hand_pose=p[:, 21:36].flatten(1),
+                                  right_hand_pose=p[:, 36:51].flatten(1), jaw_pose=p[:, 51], betas=b, expression=e)
+            chunks.append(self.normals_maps(out.vertices))
+        return torch.cat(chunks)
 
-    def views(self, pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tensor) -> torch.Tensor:
-        """One fused pose (B, 52, 3) with each view's betas (B, V, NB) / expression (B, V, NE) -> (B, V, 6, S, S)."""
+    def views(self, pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tensor,
+              mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """One fused pose (B, 52, 3) with each view's betas (B, V, NB) / expression (B, V, NE) -> (B, V, 6, S, S).
+
+        mask (B, V) bool: maps only for the True views, zeros for the others (padding)."""
         b, v = betas.shape[:2]
-        stack = self(pose[:, None].expand(-1, v, -1, -1).reshape(b * v, 52, 3), betas.reshape(b * v, -1),
-                     expression.reshape(b * v, -1))
+        pose, betas, expression = (pose[:, None].expand(-1, v, -1, -1).reshape(b * v, 52, 3),
+                                   betas.reshape(b * v, -1), expression.reshape(b * v, -1))
+        if mask is None:
+            stack = self(pose, betas, expression)
+        else:
+            idx = mask.reshape(-1).nonzero().squeeze(1)
+            valid = self(pose[idx], betas[idx], expression[idx])
+            stack = valid.new_zeros((b * v,) + valid.shape[1:]).index_copy(0, idx, valid)
         return stack.reshape(b, v, 6, self.map_size, self.map_size)

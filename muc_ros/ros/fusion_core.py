@@ -74,6 +74,15 @@ class FusionSettings:
                    smoothing=smoothing)
 
 
+@dataclass
+class _Completed:
+    """A synchronised set as completed: the set, its stamp (ns), the clock then (ns)."""
+
+    synced: SyncedSet
+    stamp_ns: int
+    clock_ns: int
+
+
 def set_stamp_ns(views: Sequence[ViewEstimate], reference_camera: str) -> int:
     """The set's stamp: the reference view's when it is in the set, else the newest (FusedBody.msg)."""
     for v in views:
@@ -94,13 +103,26 @@ class FusionCore:
     muc_ros.fusion.pipeline). pose_body: needed when smoothing is on (the mesh follows the smoothed
     parameters). vertex_region (V,) and parents (J,) colour the mesh and draw the skeleton.
     warn(key, message): a throttled warning. Stamps of every output are the set's, never the clock's.
+
+    batch_size > 1 (offline replay, where throughput counts and latency does not): each set is
+    checked when the synchroniser completes it (pipeline.prepare, drops counted then) and fused
+    batch_size sets at a time (pipeline.fuse_prepared); smoothing, rate limits and outputs then run
+    per set in set order, as with batch_size 1, so the outputs are the same. flush() fuses the rest.
+    emit_clock(now_ns), if given, is called before a set's outputs go to the sink with the clock at
+    which the set was completed (a batched set's outputs leave later than that).
     """
 
     def __init__(self, settings: FusionSettings, pipeline: Any, sink: FusionSink, stats: NodeStats,
                  warn: Callable[[str, str], None], pose_body: Optional[PoseBody] = None,
-                 vertex_region: Optional[np.ndarray] = None, parents: Optional[np.ndarray] = None):
+                 vertex_region: Optional[np.ndarray] = None, parents: Optional[np.ndarray] = None,
+                 batch_size: int = 1, emit_clock: Optional[Callable[[int], None]] = None):
         if settings.smoothing is not None and pose_body is None:
             raise ValueError("smoothing needs pose_body to re-pose the mesh from the smoothed parameters")
+        if batch_size < 1:
+            raise ValueError(f"batch_size: got {batch_size}, expected >= 1")
+        if batch_size > 1 and not hasattr(pipeline, "fuse_prepared"):
+            raise ValueError(f"batch_size {batch_size} needs a pipeline with prepare / fuse_prepared "
+                             f"(FusionPipeline), got {type(pipeline).__name__}")
         self.settings = settings
         self.pipeline = pipeline
         self.sink = sink
@@ -114,6 +136,10 @@ class FusionCore:
         self._periods = {"mesh": settings.mesh_period_ns, "marker": settings.marker_period_ns}
         self._last_out: Dict[str, int] = {}
         self._topology: Tuple[Optional[np.ndarray], str] = (None, "")
+        self.batch_size = batch_size
+        self.emit_clock = emit_clock
+        self._clock_ns = 0  # the clock of the latest on_view / tick: when a set completes
+        self._queue: List[Tuple[_Completed, Any]] = []  # batched: (set, prepared set) waiting for fusion
         stats.expect(settings.view_topics)
         self.sync = ApproximateTimeSynchronizer(
             settings.view_topics, slop_ns=settings.slop_ns, queue_size=settings.queue_size,
@@ -129,6 +155,7 @@ class FusionCore:
 
     def on_view(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
         """A converted, validated view from `topic` at clock now_ns; False when it was dropped."""
+        self._clock_ns = now_ns
         self.stats.received(topic, now_ns)
         expected = self._camera_of_topic.get(topic)
         if expected is None:
@@ -159,7 +186,25 @@ class FusionCore:
 
     def tick(self, now_ns: int) -> None:
         """Let time pass (a timer): partial sets for silent cameras go out here."""
+        self._clock_ns = now_ns
         self.sync.tick(now_ns)
+
+    def flush(self) -> None:
+        """Fuse and emit the sets still queued for a batch (batch_size > 1; nothing to do otherwise)."""
+        queue, self._queue = self._queue, []
+        if not queue:
+            return
+        try:
+            outputs = self.pipeline.fuse_prepared([prepared for _, prepared in queue])
+        except Exception as exc:  # noqa: BLE001 -- as the synchroniser does for a callback: count, warn, go on
+            for done, _ in queue:
+                self._on_sync_error(done.synced, exc)
+            return
+        for (done, _), out in zip(queue, outputs):
+            try:
+                self._emit(done, out, out.body.latency_ms)
+            except Exception as exc:  # noqa: BLE001
+                self._on_sync_error(done.synced, exc)
 
     # --- fusion -----------------------------------------------------------------------------------
 
@@ -170,26 +215,44 @@ class FusionCore:
     def _fuse_set(self, synced: SyncedSet) -> None:
         views: List[ViewEstimate] = list(synced.items.values())
         reference = self.reference_camera
-        stamp = set_stamp_ns(views, reference)
+        done = _Completed(synced, set_stamp_ns(views, reference), self._clock_ns)
         t0 = time.perf_counter()
         try:
-            out = self.pipeline.fuse(views, reference, stamp)
+            if self.batch_size == 1:
+                out = self.pipeline.fuse(views, reference, done.stamp_ns)
+            else:
+                prepared = self.pipeline.prepare(views, reference, done.stamp_ns)
         except InvalidInput as exc:
             self.stats.drop(f"fusion_{exc.reason}")
-            self.warn(f"fusion_{exc.reason}", f"set at {stamp} ns not fused: {exc}")
+            self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
             return
+        if self.batch_size == 1:
+            self._emit(done, out, (time.perf_counter() - t0) * 1e3)
+            return
+        self._queue.append((done, prepared))
+        if len(self._queue) >= self.batch_size:
+            self.flush()
+
+    def _emit(self, done: _Completed, out: Any, fuse_ms: float) -> None:
+        """Smooth one fused set and hand body, mesh and markers (when due) to the sink.
+
+        fuse_ms: the set's fusion time; FusedBody.latency_ms = that plus the smoothing here."""
+        t0 = time.perf_counter()
+        stamp = done.stamp_ns
         body = dataclasses.replace(out.body, stamp_ns=stamp)
         vertices, joints = out.vertices, out.joints
         if self._smoother is not None:
             body = dataclasses.replace(body, params=self._smoother(body.params, stamp))
             vertices, joints = self.pose_body(body.params)
-        latency_ms = (time.perf_counter() - t0) * 1e3
+        latency_ms = fuse_ms + (time.perf_counter() - t0) * 1e3
         body = dataclasses.replace(body, latency_ms=latency_ms)
         self.stats.latency(latency_ms)
         self.stats.count("sets_fused")
-        self.stats.count(f"sets_with_{len(views)}_views")
-        if synced.partial:
+        self.stats.count(f"sets_with_{len(done.synced.items)}_views")
+        if done.synced.partial:
             self.stats.count("partial_sets")
+        if self.emit_clock is not None:
+            self.emit_clock(done.clock_ns)
         self.sink.fused_body(body)
         if self._due("mesh", stamp):
             self.sink.mesh(BodyMesh(stamp_ns=stamp, frame_id=body.frame_id,

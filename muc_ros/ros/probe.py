@@ -96,7 +96,7 @@ def _log(out: TextIO, **record) -> None:
 
 def run_views(args: argparse.Namespace, out: TextIO) -> None:
     node = Node(f"probe_{args.camera}")
-    pub = node.create_publisher(ViewEstimateMsg, f"{args.camera}/view_estimate", QoSProfile(depth=10))
+    pub = node.create_publisher(ViewEstimateMsg, f"{args.camera}/view_estimate", QoSProfile(depth=100))
     deadline = time.monotonic() + args.wait_for_subscriber
     while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
         time.sleep(0.01)
