@@ -74,6 +74,7 @@ def play(bag_path: str, options: PlayOptions) -> int:
                         if not options.loop or stop.stopped:
                             break
                         bar.reset()
+                _wait_for_delivery(publishers.values())
         finally:
             node.destroy_node()
             rclpy.try_shutdown()
@@ -93,6 +94,15 @@ def _publish_clock(publisher, stamp_ns: int) -> None:
 
     sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
     publisher.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+
+
+def _wait_for_delivery(publishers, timeout_s: float = 2.0) -> None:
+    """Let reliable subscribers acknowledge the last messages before the process (and its DDS writers)
+    goes away; otherwise the tail of the bag can be lost on the way."""
+    from rclpy.duration import Duration
+
+    for publisher in publishers:
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
 
 
 def _wait_for_subscribers(publishers: List[object], timeout_s: float, stop: StopFlag) -> None:

@@ -31,6 +31,7 @@ from muc_msgs.msg import FusedBody as FusedBodyMsg
 from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 
 from muc_ros.ros import convert
@@ -123,6 +124,7 @@ def run_views(args: argparse.Namespace, out: TextIO) -> None:
         publish_ns = time.time_ns()
         pub.publish(payload)
         _log(out, stamp_ns=stamp, publish_ns=publish_ns)
+    pub.wait_for_all_acked(Duration(seconds=2))  # deliver the last views before the writer goes away
     node.destroy_node()
 
 

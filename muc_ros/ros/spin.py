@@ -16,12 +16,33 @@ EXIT_BAD_CONFIG = 2
 CONFIG_ERRORS = (ValueError, EncoderUnavailable, FileNotFoundError)
 
 
+TORCH_THREADS_ENV = "MUC_ROS_TORCH_THREADS"
+
+
+def set_torch_threads() -> None:
+    """One torch thread per node process unless $MUC_ROS_TORCH_THREADS says otherwise.
+
+    The networks here are small: with several threads, a thread descheduled by the other processes
+    of a busy machine stalls every parallel op (measured: callbacks delayed by hundreds of ms, views
+    piling up in the DDS queues), while one thread costs a few ms at most.
+    """
+    import os
+
+    import torch
+
+    value = os.environ.get(TORCH_THREADS_ENV, "1")
+    if not value.isdigit() or int(value) < 1:
+        raise SystemExit(f"{TORCH_THREADS_ENV}: got {value!r}, expected an integer >= 1")
+    torch.set_num_threads(int(value))
+
+
 def run_nodes(make_nodes: Callable[[], List[Node]], args: Optional[Sequence[str]], prog: str) -> int:
     """rclpy.init(args), make the nodes, spin them until shutdown; returns the exit status.
 
     Each node's callbacks run one at a time (its default callback group); different nodes run in
     parallel threads, so a slow encoder does not hold up the fusion node in the same process.
     """
+    set_torch_threads()
     rclpy.init(args=list(args) if args is not None else None)
     nodes: List[Node] = []
     try:
