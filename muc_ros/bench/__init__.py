@@ -32,13 +32,15 @@ class BenchRow:
         return self.baseline / self.value
 
 
-def time_ms(fn: Callable[[], object], repeats: int, warmup: int = 2) -> float:
-    """Median wall time of fn() in milliseconds over `repeats` runs after `warmup` runs."""
+def time_ms(fn: Callable[[], object], repeats: int, warmup: int = 2,
+            clock: Callable[[], float] = time.perf_counter) -> float:
+    """Median time of fn() in milliseconds over `repeats` runs after `warmup` runs, on `clock`
+    (wall time by default; time.process_time for the CPU time of this process)."""
     for _ in range(warmup):
         fn()
     samples = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        samples.append((time.perf_counter() - t0) * 1e3)
+        samples.append((clock() - t0) * 1e3)
     return float(np.median(samples))

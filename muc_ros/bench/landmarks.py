@@ -40,17 +40,6 @@ def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
     return loss.detach()
 
 
-def _cpu_ms(fn, repeats: int) -> float:
-    """Median CPU time of fn() in ms (this process): what the work costs on a machine shared with others."""
-    fn()
-    samples = []
-    for _ in range(repeats):
-        start = time.process_time()
-        fn()
-        samples.append((time.process_time() - start) * 1e3)
-    return float(np.median(samples))
-
-
 def run(quick: bool) -> List[BenchRow]:
     from muc_ros.bag.convert import view_to_msg
     from muc_ros.body import load_body_model
@@ -90,7 +79,7 @@ def run(quick: bool) -> List[BenchRow]:
         t_fit_cold = time_ms(lambda: fitter.fit(target), repeats)
         cold = fitter.fit(target)
         t_fit_warm = time_ms(lambda: fitter.fit(target, init=cold.state), repeats)
-        cpu_fit_cold = _cpu_ms(lambda: fitter.fit(target), repeats)
+        cpu_fit_cold = time_ms(lambda: fitter.fit(target), repeats, warmup=1, clock=time.process_time)
         t_adam = time_ms(lambda: _adam_fit(fitter, target, ADAM_STEPS), 2 if quick else 10, warmup=1)
         t_message = time_ms(lambda: view_to_msg(estimator.build(view, cold, 0, False)), repeats)
         estimator.reset()
