@@ -16,7 +16,7 @@ from muc_ros import __version__
 # Modules that register sub-commands, in the order `muc-ros --help` lists them.
 COMMAND_MODULES = [
     "muc_ros.demo",
-    "muc_ros.check",
+    "muc_ros.ros.check",
     "muc_ros.ros.bringup",
     "muc_ros.bench.cli",
     "muc_ros.bag.sim_command",

@@ -24,7 +24,7 @@ AREAS = {
     "body": "muc_ros.bench.body",
     "fusion": "muc_ros.bench.fusion",
     "sync": "muc_ros.bench.sync",
-    "markers": "muc_ros.bench.markers",
+    "markers": "muc_ros.ros.bench_markers",  # plain rclpy messages are its baseline
     "latency": "muc_ros.bench.latency",
     "replay": "muc_ros.bench.replay",
     "encoders": "muc_ros.bench.encoders",
