@@ -51,8 +51,13 @@ def read_layout(path: Path) -> List[NodeEntry]:
     return sorted(nodes, key=lambda n: (n.kind != ENCODER, n.namespace))
 
 
+# The ground truth is one topic for the whole rig (muc-ros sim writes /ground_truth), not one per camera.
+GROUND_TRUTH_REMAP = ["-r", "ground_truth:=/ground_truth"]
+
+
 def ros_args(config: Path, entry: NodeEntry, log_level: str) -> List[str]:
-    return ["--ros-args", "-r", f"__ns:={entry.namespace}", "--params-file", str(config), "--log-level", log_level]
+    return ["--ros-args", "-r", f"__ns:={entry.namespace}", *GROUND_TRUTH_REMAP, "--params-file", str(config),
+            "--log-level", log_level]
 
 
 def run_in_process(config: Path, layout: List[NodeEntry], log_level: str) -> int:
@@ -64,7 +69,8 @@ def run_in_process(config: Path, layout: List[NodeEntry], log_level: str) -> int
     def make_nodes():
         return [(EncoderNode if e.kind == ENCODER else FusionNode)(namespace=e.namespace) for e in layout]
 
-    return run_nodes(make_nodes, ["--ros-args", "--params-file", str(config), "--log-level", log_level], "muc-ros run")
+    return run_nodes(make_nodes, ["--ros-args", *GROUND_TRUTH_REMAP, "--params-file", str(config), "--log-level",
+                                  log_level], "muc-ros run")
 
 
 def run_processes(config: Path, layout: List[NodeEntry], log_level: str) -> int:
