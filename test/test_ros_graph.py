@@ -74,21 +74,10 @@ def offline_sets(tmp: Path, **overrides) -> List[Dict[str, int]]:
     return sets
 
 
-def is_subsequence(items: List[dict], sequence: List[dict]) -> bool:
-    """items appear in `sequence` in the same order (possibly with gaps)."""
-    it = iter(sequence)
-    return all(any(item == candidate for candidate in it) for item in items)
-
-
 def received_sets(bodies: List[dict]) -> List[Dict[str, int]]:
     return [dict(zip(b["camera_ids"], b["view_stamps_ns"])) for b in bodies if "camera_ids" in b]
 
 
-# The two 4-camera soaks below are kept out of the default run (marker slow): on the 2-core development
-# machine the live fusion node was seen to take views in bursts and lose 10-25 % of the sets (drops
-# counted as sync_queue_full / late), with Fast DDS over shared memory and over UDP alike and with one
-# torch thread; the cause is not found yet. Run them with `pytest -m slow test/test_ros_graph.py`.
-@pytest.mark.slow
 def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothing(tmp_path, ros_domain_env):
     other_env = dict(ros_domain_env, ROS_DOMAIN_ID=str((int(ros_domain_env["ROS_DOMAIN_ID"]) + 50) % 232))
     # max_wait far beyond any stall of a process on this 2-core machine: a stalled fusion node would
@@ -111,18 +100,13 @@ def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothi
     bodies = [b for b in read_jsonl(tmp_path / "bodies.jsonl") if "camera_ids" in b]
     assert len(expected) == int(5.5 * 30)
     assert all(len(s) == 4 for s in expected)
-    received = received_sets(bodies)
-    # Every fused set is one the synchroniser makes of the published stamps, in the same order. On this
-    # 2-core machine a whole burst of views (all cameras, ~0.5 s) is now and then never delivered to
-    # the fusion node while processes are descheduled, so a few sets may be missing, never altered.
-    assert is_subsequence(received, expected), "a fused set is not one the synchroniser makes of the stamps"
-    assert len(received) >= 0.8 * len(expected), f"only {len(received)} of {len(expected)} sets fused"
+    # every set the synchroniser makes of the published stamps, in the same order, none lost or altered
+    assert received_sets(bodies) == expected
     assert all(b["stamp_ns"] == b["view_stamps_ns"][b["camera_ids"].index("cam0")] for b in bodies)
     assert all(b["frame_id"] == "cam0_optical_frame" for b in bodies)
     assert received_sets(read_jsonl(tmp_path / "bodies_other.jsonl")) == []
 
 
-@pytest.mark.slow
 def test_camera_killed_half_way_fusion_goes_on_with_three_views(tmp_path, ros_domain_env):
     with ProcessGroup(tmp_path) as g:
         start_fusion_and_recorder(g, ros_domain_env)
@@ -144,7 +128,7 @@ def test_camera_killed_half_way_fusion_goes_on_with_three_views(tmp_path, ros_do
     frames_after = sum(r["stamp_ns"] > last_cam3 + 20_000_000 for r in read_jsonl(tmp_path / "cam1.jsonl"))
     # a loaded machine may stall a camera for a moment (a partial set then); most sets are full
     assert len(before) >= 45 and sum(len(s) == 4 for s in before) >= 0.8 * len(before)
-    assert frames_after >= 60 and len(after) >= 0.8 * frames_after  # see the burst-loss note above
+    assert frames_after >= 60 and len(after) >= 0.8 * frames_after
     assert all("cam3" not in s and len(s) >= 2 for s in after)
     assert sum(len(s) == 3 for s in after) >= 0.8 * len(after)
     for cam in CAMS:  # no view used twice

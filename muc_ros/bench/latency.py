@@ -98,7 +98,7 @@ def run(quick: bool) -> List[BenchRow]:
     ours, base = r["ours"], r["baseline"]
     half = len(ours) // 2
     note = (f"{len(ours)} / {r['frames']} frames fused in {seconds:g} s; 8 processes on this machine; "
-            f"fusion mode average; torch threads in the nodes: default ({os.cpu_count()})")
+            f"fusion mode average; torch threads per node: {os.environ.get('MUC_ROS_TORCH_THREADS', '1')}")
     rows = []
     for q in (50, 95):
         rows.append(BenchRow("latency", f"4 cameras at 30 Hz: last view publish -> FusedBody, p{q}",

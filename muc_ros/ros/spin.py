@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import sys
+import threading
 from typing import Callable, List, Optional, Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from muc_ros.encoder.base import EncoderUnavailable
@@ -36,11 +37,41 @@ def set_torch_threads() -> None:
     torch.set_num_threads(int(value))
 
 
+def spin_each(nodes: List[Node]) -> None:
+    """Spin every node on an executor of its own until rclpy shuts down; re-raises a node's error."""
+    errors: List[BaseException] = []
+
+    def spin(node: Node) -> None:
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        except BaseException as exc:  # a node's error or Ctrl-C: stop the others, raise it in the main thread
+            errors.append(exc)
+            rclpy.try_shutdown()
+        finally:
+            executor.shutdown()
+
+    threads = [threading.Thread(target=spin, args=(node,), name=node.get_name(), daemon=True) for node in nodes[1:]]
+    for thread in threads:
+        thread.start()
+    spin(nodes[0])
+    for thread in threads:
+        thread.join()
+    if errors:
+        raise errors[0]
+
+
 def run_nodes(make_nodes: Callable[[], List[Node]], args: Optional[Sequence[str]], prog: str) -> int:
     """rclpy.init(args), make the nodes, spin them until shutdown; returns the exit status.
 
-    Each node's callbacks run one at a time (its default callback group); different nodes run in
-    parallel threads, so a slow encoder does not hold up the fusion node in the same process.
+    Each node has a SingleThreadedExecutor of its own, so its callbacks run one at a time; several
+    nodes in one process spin in a thread each, so a slow encoder does not hold up the fusion node.
+    rclpy's MultiThreadedExecutor is not used: on this 2-core machine its dispatch loop busy-polls
+    its task list (measured: a whole core for one fusion node taking 4 x 30 Hz views, falling seconds
+    behind and losing views), where a SingleThreadedExecutor takes a quarter of a core.
     """
     set_torch_threads()
     rclpy.init(args=list(args) if args is not None else None)
@@ -55,10 +86,7 @@ def run_nodes(make_nodes: Callable[[], List[Node]], args: Optional[Sequence[str]
             return EXIT_BAD_CONFIG
         if not rclpy.ok():
             return 0  # Ctrl-C / SIGTERM while the nodes were starting
-        executor = MultiThreadedExecutor(num_threads=len(nodes) + 1)
-        for node in nodes:
-            executor.add_node(node)
-        executor.spin()
+        spin_each(nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
