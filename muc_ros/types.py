@@ -42,7 +42,7 @@ def _as_f32(name: str, value, size: Optional[int] = None, where: str = "") -> np
     arr = np.asarray(value, dtype=np.float32).reshape(-1)
     if size is not None and arr.size != size:
         raise InvalidInput(f"{where}{name}: got {arr.size} values, expected {size}", "wrong_length")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():  # the method: np.all's wrapper costs more than the check here
         raise InvalidInput(f"{where}{name}: contains NaN or Inf", "not_finite")
     return arr
 

@@ -138,9 +138,10 @@ def test_marker_and_mesh_rates_follow_the_set_stamps():
     assert len(sink.marker_bytes) == pytest.approx(20, abs=2)
     assert {m.stamp_ns for m in sink.meshes} <= {b.stamp_ns for b in sink.bodies}
     arr = deserialize_message(sink.marker_bytes[0], MarkerArray)
-    assert [m.type for m in arr.markers] == [Marker.TRIANGLE_LIST, Marker.SPHERE_LIST, Marker.LINE_LIST]
+    assert [m.type for m in arr.markers][-2:] == [Marker.SPHERE_LIST, Marker.LINE_LIST]
+    meshes = [m for m in arr.markers if m.type == Marker.TRIANGLE_LIST]
     assert all(m.header.frame_id == "cam0_optical" for m in arr.markers)
-    assert len(arr.markers[0].points) == 3 * 6 and len(arr.markers[0].colors) == 3 * 6
+    assert sum(len(m.points) for m in meshes) == 3 * 6 and len({m.id for m in arr.markers}) == len(arr.markers)
 
 
 def test_outputs_off_at_rate_zero():

@@ -11,7 +11,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from muc_ros.ros.markers import plain_marker_array
 from muc_ros.viz.cdr import marker_array_cdr
-from muc_ros.viz.markers import REGION_COLORS, body_markers, mesh_marker, skeleton_marker
+from muc_ros.viz.markers import REGION_COLORS, TRIANGLE_LIST, MarkerSpec, body_markers, mesh_markers, skeleton_marker
 
 FULL_FACES = 20_908
 FULL_VERTICES = 10_475
@@ -52,9 +52,13 @@ def test_fast_path_deserialises_to_the_plain_message(num_faces, stride):
     vertices, faces, joints, parents, region = random_body(30, num_faces)
     specs = body_markers(vertices, faces, joints, "cam2_optical", 1_700_000_123_456_789, parents=parents,
                          vertex_region=region, face_stride=stride)
+    rng = np.random.default_rng(num_faces)  # and a marker with a colour per point, which Marker allows
+    points = rng.normal(size=(6, 3))
+    specs.append(MarkerSpec(ns="extra", id=9, type=TRIANGLE_LIST, frame_id="f", stamp_ns=3, scale=(1.0, 1.0, 1.0),
+                            color=(1.0, 0.0, 0.0, 1.0), points=points, colors=rng.random((6, 4)).astype(np.float32)))
     fast = deserialize_message(marker_array_cdr(specs), MarkerArray)
     plain = received(plain_marker_array(specs))
-    assert len(fast.markers) == len(plain.markers) == 3
+    assert len(fast.markers) == len(plain.markers) == len(specs)
     for a, b in zip(fast.markers, plain.markers):
         assert_same_marker(a, b)
 
@@ -72,21 +76,27 @@ def test_full_mesh_fast_path_matches_and_is_fast():
     assert len(cdr) == len(serialize_message(plain))
     plain = received(plain)
     fast = deserialize_message(cdr, MarkerArray)
-    assert len(fast.markers[0].points) == 3 * FULL_FACES
+    assert sum(len(m.points) for m in fast.markers if m.type == Marker.TRIANGLE_LIST) == 3 * FULL_FACES
+    assert len(cdr) < 1.6e6  # 24 bytes a corner (float64 points) and one colour a region
     for a, b in zip(fast.markers, plain.markers):
         assert_same_marker(a, b)
     assert fast_ms < 60, f"fast path took {fast_ms:.1f} ms (budget 15 ms on an idle machine)"
 
 
-def test_triangle_list_geometry_and_colours():
-    vertices = np.arange(12, dtype=np.float32).reshape(4, 3)
-    faces = np.array([[0, 1, 2], [2, 3, 0]])
-    m = mesh_marker(vertices, faces, "f", 0, vertex_region=np.array([0, 1, 2, 3]))
-    assert m.type == Marker.TRIANGLE_LIST and m.scale == (1.0, 1.0, 1.0)
-    np.testing.assert_array_equal(m.points, vertices[[0, 1, 2, 2, 3, 0]])
-    np.testing.assert_array_equal(m.colors, REGION_COLORS[[0, 1, 2, 2, 3, 0]])
+def test_triangle_lists_one_per_region_in_its_colour():
+    vertices = np.arange(15, dtype=np.float32).reshape(5, 3)
+    faces = np.array([[0, 1, 2], [2, 3, 0], [3, 4, 0], [0, 4, 1]])
+    markers = mesh_markers(vertices, faces, "f", 0, vertex_region=np.array([0, 1, 2, 3, 0]))
+    assert [m.id for m in markers] == [0, 4, 5]  # body, right hand, face: the regions of the first corners
+    assert all(m.type == Marker.TRIANGLE_LIST and m.scale == (1.0, 1.0, 1.0) and len(m.colors) == 0 for m in markers)
+    np.testing.assert_array_equal(markers[0].points, vertices[[0, 1, 2, 0, 4, 1]])
+    np.testing.assert_array_equal(markers[1].points, vertices[[2, 3, 0]])
+    np.testing.assert_array_equal(markers[2].points, vertices[[3, 4, 0]])
+    assert [m.color for m in markers] == [tuple(REGION_COLORS[r].tolist()) for r in (0, 2, 3)]
+    (whole,) = mesh_markers(vertices, faces, "f", 0, face_stride=2)
+    np.testing.assert_array_equal(whole.points, vertices[[0, 1, 2, 3, 4, 0]])
     with pytest.raises(ValueError, match="faces index"):
-        mesh_marker(vertices, np.array([[0, 1, 9]]), "f", 0)
+        mesh_markers(vertices, np.array([[0, 1, 9]]), "f", 0)
 
 
 def test_skeleton_is_one_line_per_bone():

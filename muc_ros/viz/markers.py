@@ -50,32 +50,42 @@ class MarkerSpec:
     frame_locked: bool = False
 
 
-def mesh_marker(vertices: np.ndarray, faces: np.ndarray, frame_id: str, stamp_ns: int,
-                vertex_region: Optional[np.ndarray] = None, face_stride: int = 1, ns: str = "body") -> MarkerSpec:
-    """TRIANGLE_LIST of a mesh: vertices (V, 3) metres, faces (F, 3) indices, every face_stride-th face.
+#: marker ids: the mesh of region r is MESH_ID + r (body 0, hands 3 and 4, face 5); joints 1, bones 2
+MESH_ID, JOINTS_ID, BONES_ID = 0, 1, 2
+_REGION_IDS = (MESH_ID, 3, 4, 5)
 
-    vertex_region (V,) ints pick per-vertex colours from REGION_COLORS (None: all body colour).
+
+def mesh_markers(vertices: np.ndarray, faces: np.ndarray, frame_id: str, stamp_ns: int,
+                 vertex_region: Optional[np.ndarray] = None, face_stride: int = 1, ns: str = "body") -> List[MarkerSpec]:
+    """One single-coloured TRIANGLE_LIST per body region present: vertices (V, 3) metres, faces (F, 3)
+    indices, every face_stride-th face.
+
+    vertex_region (V,) ints (REGION_COLORS rows) puts each face in the region of its first corner and
+    colours it with the marker colour; None: one marker, all body colour. Per-marker colours instead of
+    per-corner ones keep the message at 24 bytes a corner instead of 40 (1.5 MB for the full mesh).
     """
     if face_stride < 1:
         raise ValueError(f"face_stride: got {face_stride}, expected >= 1")
     vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
-    corners = np.asarray(faces, np.int64).reshape(-1, 3)[::face_stride].reshape(-1)
-    if corners.size and (corners.min() < 0 or corners.max() >= len(vertices)):
-        raise ValueError(f"faces index vertices 0..{corners.max()}, but there are {len(vertices)} vertices")
+    faces = np.asarray(faces, np.int64).reshape(-1, 3)[::face_stride]
+    if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
+        raise ValueError(f"faces index vertices 0..{faces.max()}, but there are {len(vertices)} vertices")
     if vertex_region is None:
-        colors = np.broadcast_to(REGION_COLORS[0], (corners.size, 4))
+        face_region = np.zeros(len(faces), np.int64)
     else:
         region = np.clip(np.asarray(vertex_region, np.int64).reshape(-1), 0, len(REGION_COLORS) - 1)
-        colors = REGION_COLORS[region[corners]]
-    return MarkerSpec(ns=ns, id=0, type=TRIANGLE_LIST, frame_id=frame_id, stamp_ns=stamp_ns, scale=(1.0, 1.0, 1.0),
-                      color=tuple(REGION_COLORS[0].tolist()), points=vertices[corners],
-                      colors=np.ascontiguousarray(colors, np.float32))
+        face_region = region[faces[:, 0]]
+    present = np.unique(face_region) if len(faces) else np.zeros(1, np.int64)
+    return [MarkerSpec(ns=ns, id=_REGION_IDS[r], type=TRIANGLE_LIST, frame_id=frame_id, stamp_ns=stamp_ns,
+                       scale=(1.0, 1.0, 1.0), color=tuple(REGION_COLORS[r].tolist()),
+                       points=vertices[faces[face_region == r].reshape(-1)])
+            for r in present.tolist()]
 
 
 def joints_marker(joints: np.ndarray, frame_id: str, stamp_ns: int, diameter: float = 0.03,
                   ns: str = "body") -> MarkerSpec:
     """SPHERE_LIST with one sphere per joint: joints (J, 3) metres."""
-    return MarkerSpec(ns=ns, id=1, type=SPHERE_LIST, frame_id=frame_id, stamp_ns=stamp_ns,
+    return MarkerSpec(ns=ns, id=JOINTS_ID, type=SPHERE_LIST, frame_id=frame_id, stamp_ns=stamp_ns,
                       scale=(diameter, diameter, diameter), color=JOINT_COLOR,
                       points=np.asarray(joints, np.float64).reshape(-1, 3))
 
@@ -89,21 +99,21 @@ def skeleton_marker(joints: np.ndarray, parents: np.ndarray, frame_id: str, stam
         raise ValueError(f"{len(parents)} parents for {len(joints)} joints")
     child = np.nonzero(parents >= 0)[0]
     pairs = np.stack([parents[child], child], 1).reshape(-1)
-    return MarkerSpec(ns=ns, id=2, type=LINE_LIST, frame_id=frame_id, stamp_ns=stamp_ns, scale=(width, 0.0, 0.0),
+    return MarkerSpec(ns=ns, id=BONES_ID, type=LINE_LIST, frame_id=frame_id, stamp_ns=stamp_ns, scale=(width, 0.0, 0.0),
                       color=BONE_COLOR, points=joints[pairs])
 
 
 def body_markers(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, frame_id: str, stamp_ns: int,
                  parents: Optional[np.ndarray] = None, vertex_region: Optional[np.ndarray] = None,
                  face_stride: int = 1) -> List[MarkerSpec]:
-    """Mesh, joint spheres and (when parents are known) skeleton of one body.
+    """Mesh (one marker per region), joint spheres and (when parents are known) skeleton of one body.
 
     joints (J, 3): the first len(parents) rows are the kinematic-tree joints; spheres are drawn for
     those (all J when parents is None).
     """
     joints = np.asarray(joints, np.float64).reshape(-1, 3)
     tree = joints if parents is None else joints[: len(parents)]
-    markers = [mesh_marker(vertices, faces, frame_id, stamp_ns, vertex_region, face_stride),
+    markers = [*mesh_markers(vertices, faces, frame_id, stamp_ns, vertex_region, face_stride),
                joints_marker(tree, frame_id, stamp_ns)]
     if parents is not None:
         markers.append(skeleton_marker(tree, parents, frame_id, stamp_ns))
