@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import smplx
@@ -9,7 +11,8 @@ import torch
 
 from muc_ros.body import JOINT_NAMES, PARENTS, BodyModel, load_body_model
 from muc_ros.body.embedded import embedded_model_path, write_full_size_model
-from muc_ros.body.lbs import axis_angle_to_matrix
+from muc_ros.body.fixed_matmul import fixed_product, pack
+from muc_ros.body.lbs import KinematicTree, axis_angle_to_matrix
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +29,7 @@ def full_file(tmp_path_factory) -> str:
 
 @pytest.fixture(scope="module")
 def sparse_file(tmp_path_factory, embedded_file) -> str:
-    """Pose correctives that are mostly exact zeros: the layer applies them as a sparse matrix."""
+    """Pose correctives that are mostly exact zeros (the layer must not drop them as all-zero)."""
     rng = np.random.default_rng(3)
     data = dict(np.load(embedded_file))
     posedirs = rng.standard_normal(data["posedirs"].shape) * 2e-3
@@ -67,8 +70,6 @@ def test_matches_smplx(request, which, dtype, tol, flat, pca, contour, nb, ne, b
     ours = load_body_model(path, num_betas=nb, num_expression=ne, dtype=dtype, use_pca=pca, num_pca_comps=6,
                            flat_hand_mean=flat, use_face_contour=contour)
     assert ours.has_posedirs == (which != "embedded")
-    if which == "sparse":
-        assert ours.posedirs.layout == torch.sparse_csr
     ref = smplx.SMPLX(path, batch_size=batch, use_pca=pca, num_pca_comps=6, flat_hand_mean=flat,
                       use_face_contour=contour, num_betas=nb, num_expression_coeffs=ne, dtype=dtype)
     for seed in range(2):
@@ -152,3 +153,55 @@ def test_axis_angle_to_matrix_is_a_rotation():
     assert torch.allclose((r[:50] @ axis[..., None])[..., 0], axis, atol=1e-12)
     cos = (r[:50].diagonal(dim1=1, dim2=2).sum(1) - 1) / 2
     assert torch.allclose(cos, torch.cos(rv[:50].norm(dim=1)), atol=1e-12)
+
+
+def test_fixed_product_packed_matches_matmul_with_gradients():
+    g = torch.Generator().manual_seed(1)
+    weight, bias = torch.randn(40, 300, generator=g), torch.randn(300, generator=g)
+    packed = pack(weight)
+    assert packed is not None, "oneDNN prepacking is the CPU float32 fast path"
+    assert pack(weight.double()) is None and pack(weight[:0]) is None
+    x = torch.randn(5, 40, generator=g, requires_grad=True)
+    got = fixed_product(x, weight, packed, bias)
+    assert torch.allclose(got, torch.addmm(bias, x, weight), atol=1e-4)
+    (got * torch.arange(300.0)).sum().backward()
+    want = (weight.double() * torch.arange(300.0, dtype=torch.float64)).sum(1).expand(5, 40)
+    assert (x.grad - want).abs().max() <= 1e-5 * want.abs().max()
+
+
+def test_float32_gradients_match_float64(full_file):
+    """Gradients through the packed float32 products equal those of the float64 (plain matmul) layer."""
+    grads = {}
+    for dtype in (torch.float32, torch.float64):
+        model = load_body_model(full_file, dtype=dtype)
+        assert (model._packed_blend is not None) == (dtype == torch.float32)
+        kw = {k: v.to(dtype) for k, v in _params(2, torch.float64, 45, 10, 10, seed=5).items()}
+        leaves = {k: kw[k].requires_grad_() for k in ("body_pose", "betas", "left_hand_pose")}
+        out = model(**kw)
+        (out.vertices.sin().sum() + out.joints.square().sum()).backward()
+        grads[dtype] = {k: v.grad.double() for k, v in leaves.items()}
+    for key, want in grads[torch.float64].items():
+        assert (grads[torch.float32][key] - want).abs().max() <= 1e-4 * want.abs().max(), key
+
+
+def test_moving_and_copying_the_model_repacks(full_file):
+    model = load_body_model(full_file)
+    kw = _params(3, torch.float64, 45, 10, 10, seed=7)
+    want = model.double()(**kw).vertices
+    assert model._packed_blend is None and model.dtype == torch.float64
+    got = model.float()(**{k: v.float() for k, v in kw.items()}).vertices
+    assert model._packed_blend is not None and (got.double() - want).abs().max() <= 1e-4
+    copied = copy.deepcopy(model)  # the packed copies have no storage: rebuilt, not copied
+    assert copied._packed_blend is not None
+    assert torch.equal(copied(**{k: v.float() for k, v in kw.items()}).vertices, got)
+
+
+def test_kinematic_tree_rejects_levels_that_do_not_follow_the_parents():
+    with pytest.raises(ValueError, match="joint 2 \\(parent 1\\) at depth 1"):
+        KinematicTree([-1, 0, 1], [[0], [1, 2]])
+    tree = KinematicTree.of([-1, 0, 1])  # a chain: the third joint turns with both above it
+    rot = axis_angle_to_matrix(torch.tensor([[[0.0, 0.0, 0.5], [0.0, 0.0, 0.5], [0.0, 0.0, 0.0]]]))
+    posed, glob_r, _ = tree.transforms(rot, torch.tensor([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]]))
+    assert torch.allclose(glob_r[0, 2], axis_angle_to_matrix(torch.tensor([0.0, 0.0, 1.0])), atol=1e-6)
+    want = torch.tensor([np.cos(0.5) + np.cos(1.0), np.sin(0.5) + np.sin(1.0), 0.0], dtype=torch.float32)
+    assert torch.allclose(posed[0, 2], want, atol=1e-6)

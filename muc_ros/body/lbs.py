@@ -6,9 +6,11 @@ Rotations are axis-angle in radians; lengths in metres.
 
 from __future__ import annotations
 
-from typing import List, Tuple
+from typing import List, Sequence, Tuple, Union
 
 import torch
+
+from muc_ros.body.skeleton import kinematic_levels
 
 
 def axis_angle_to_matrix(rotvec: torch.Tensor) -> torch.Tensor:
@@ -36,46 +38,89 @@ def axis_angle_to_matrix(rotvec: torch.Tensor) -> torch.Tensor:
     return torch.stack(rows, dim=-1).reshape(rotvec.shape[:-1] + (3, 3))
 
 
+class KinematicTree:
+    """A joint tree laid out for chaining transforms one batched step per depth.
+
+    parents: parent of each joint, -1 for a root; levels: joint indices per depth (level 0 = the
+    roots), as skeleton.kinematic_levels gives. Joints are kept in level order, so each level's
+    parents are a gather from the level before it and its global transforms one batched 4x4 product.
+    """
+
+    def __init__(self, parents: Sequence[int], levels: Sequence[Sequence[int]],
+                 device: Union[str, torch.device] = "cpu"):
+        parents, levels = [int(p) for p in parents], [[int(j) for j in lv] for lv in levels]
+        self._spec = (parents, levels)
+        where = {j: k for lv in levels for k, j in enumerate(lv)}
+        for depth, lv in enumerate(levels):
+            for j in lv:
+                if (parents[j] < 0) != (depth == 0) or (depth and parents[j] not in levels[depth - 1]):
+                    raise ValueError(f"levels: joint {j} (parent {parents[j]}) at depth {depth}; expected "
+                                     f"roots at depth 0 and every parent one level above its child")
+        self.sizes = [len(lv) for lv in levels]
+        longs = dict(dtype=torch.long, device=device)
+        self.parents = torch.tensor([max(p, 0) for p in parents], **longs)
+        self.is_child = torch.tensor([p >= 0 for p in parents], device=device)
+        self.order = torch.tensor([j for lv in levels for j in lv], **longs)
+        self.inverse = torch.argsort(self.order)
+        #: per level after the first: each joint's parent as a position in the level before
+        self.parent_pos = [torch.tensor([where[parents[j]] for j in lv], **longs) for lv in levels[1:]]
+
+    @classmethod
+    def of(cls, parents: Sequence[int], device: Union[str, torch.device] = "cpu") -> "KinematicTree":
+        return cls(parents, kinematic_levels(list(parents)), device)
+
+    def to(self, device: Union[str, torch.device]) -> "KinematicTree":
+        return KinematicTree(*self._spec, device=device)
+
+    def transforms(self, rot: torch.Tensor, joints: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Chain local joint rotations down the tree.
+
+        rot (B, J, 3, 3) local rotations; joints (B, J, 3) rest joint positions.
+        Returns posed joints (B, J, 3), and the skinning transforms (B, J, 3, 3) rotation and
+        (B, J, 3) translation that map a rest-pose point to the posed one.
+        """
+        rel = joints - joints[:, self.parents] * self.is_child[:, None]  # roots keep their position
+        local = torch.nn.functional.pad(torch.cat([rot, rel[..., None]], -1), (0, 0, 0, 1))  # (B, J, 4, 4)
+        local[..., 3, 3] = 1.0
+        blocks = local[:, self.order].split(self.sizes, 1)
+        glob = [blocks[0][..., :3, :]]  # (B, n, 3, 4) global [R | t] per level
+        for pos, block in zip(self.parent_pos, blocks[1:]):
+            glob.append(glob[-1][:, pos] @ block)
+        glob = torch.cat(glob, 1)[:, self.inverse]
+        glob_r, glob_t = glob[..., :3], glob[..., 3]
+        return glob_t, glob_r, glob_t - (glob_r @ joints[..., None])[..., 0]
+
+
 def rigid_transforms(
     rot: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor, levels: List[torch.Tensor]
 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Chain local joint rotations down the kinematic tree, one batched step per tree level.
-
-    rot (B, J, 3, 3) local rotations; joints (B, J, 3) rest joint positions; parents (J,) long with
-    -1 for the root; levels: joint indices per tree depth (level 0 = the root).
-    Returns posed joints (B, J, 3), and the skinning transforms (B, J, 3, 3) rotation and
-    (B, J, 3) translation that map a rest-pose point to the posed one.
-    """
-    rel = joints.clone()
-    rel[:, 1:] = joints[:, 1:] - joints[:, parents[1:]]
-    glob_r = torch.empty_like(rot)
-    glob_t = torch.empty_like(joints)
-    root = levels[0]
-    glob_r[:, root] = rot[:, root]
-    glob_t[:, root] = rel[:, root]
-    for idx in levels[1:]:
-        par = parents[idx]
-        pr = glob_r[:, par]
-        glob_r[:, idx] = pr @ rot[:, idx]
-        glob_t[:, idx] = (pr @ rel[:, idx, :, None])[..., 0] + glob_t[:, par]
-    skin_t = glob_t - (glob_r @ joints[..., None])[..., 0]
-    return glob_t, glob_r, skin_t
+    """KinematicTree(parents, levels).transforms(rot, joints), for a tree used once (a model builds
+    its KinematicTree once). parents (J,) long, -1 at the root; levels: joint indices per depth."""
+    return KinematicTree(parents.tolist(), [lv.tolist() for lv in levels], rot.device).transforms(rot, joints)
 
 
-def skin(
-    v_posed: torch.Tensor, weights: torch.Tensor, skin_r: torch.Tensor, skin_t: torch.Tensor
-) -> torch.Tensor:
-    """Blend the joint transforms per vertex and apply them.
+def transform_rows(skin_r: torch.Tensor, skin_t: torch.Tensor) -> torch.Tensor:
+    """The joints' [R | t] as rows to blend with the skinning weights.
 
-    v_posed (B, V, 3) rest-pose vertices with blend shapes; weights (V, J) rows summing to 1;
-    skin_r (B, J, 3, 3), skin_t (B, J, 3) from rigid_transforms. Returns (B, V, 3).
+    skin_r (B, J, 3, 3), skin_t (B, J, 3) from rigid_transforms. Returns (B*12, J): row
+    b*12 + 4*i + k holds entry (i, k) of item b's 3x4 [R | t] for every joint.
     """
     bsz, num_joints = skin_r.shape[:2]
-    a = torch.cat([skin_r.reshape(bsz, num_joints, 9), skin_t], dim=-1)  # (B, J, 12)
-    # One (V, J) x (J, B*12) product for the whole batch, then R @ v + t as three multiply-adds.
-    t = (weights @ a.transpose(0, 1).reshape(num_joints, bsz * 12)).reshape(-1, bsz, 12).transpose(0, 1)
-    return (t[..., 0:9:3] * v_posed[..., 0:1] + t[..., 1:9:3] * v_posed[..., 1:2]
-            + t[..., 2:9:3] * v_posed[..., 2:3] + t[..., 9:])
+    return torch.cat([skin_r, skin_t[..., None]], -1).permute(0, 2, 3, 1).reshape(bsz * 12, num_joints)
+
+
+def skin(v_posed: torch.Tensor, blended: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
+    """Apply the per-vertex blended transforms, then the translation.
+
+    v_posed (B, 3, V) rest-pose vertices with blend shapes, planar (x, y, z rows); blended
+    (B, 3, 4, V) per-vertex [R | t] (transform_rows times the (J, V) transposed skinning weights);
+    transl (B, 3) metres. Returns (B, V, 3) contiguous. Planar operands keep every product a
+    contiguous multiply-add over V.
+    """
+    out = torch.addcmul(blended[:, :, 3] + transl[..., None], blended[:, :, 0], v_posed[:, None, 0])
+    out = torch.addcmul(out, blended[:, :, 1], v_posed[:, None, 1])
+    out = torch.addcmul(out, blended[:, :, 2], v_posed[:, None, 2])
+    return out.transpose(1, 2).contiguous()
 
 
 def landmarks_from_faces(

@@ -2,14 +2,15 @@
 
 Same model and output order as the smplx library (joints: 55 skinned, 21 read off vertices, 51 face
 landmarks, then optionally 17 face-contour landmarks), written for speed: joints come straight from
-the betas through a precomputed regressor, pose correctives are skipped when the file has none, and
-the kinematic chain runs one batched step per tree level.
+the betas through a precomputed regressor; shape, expression and pose blend shapes are one product
+with one constant matrix (pose correctives skipped when the file has none), kept in planar (x, y, z)
+vertex order so skinning is contiguous multiply-adds; constant matrices go through oneDNN prepacked
+on CPU float32 (see fixed_matmul); the kinematic chain runs one batched step per tree level.
 """
 
 from __future__ import annotations
 
 import logging
-import warnings
 from dataclasses import dataclass
 from typing import Dict, Optional, Union
 
@@ -17,13 +18,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from muc_ros.body.lbs import axis_angle_to_matrix, landmarks_from_faces, rigid_transforms, skin
+from muc_ros.body.fixed_matmul import fixed_product, pack
+from muc_ros.body.lbs import KinematicTree, axis_angle_to_matrix, landmarks_from_faces, skin, transform_rows
 from muc_ros.body.model_file import (
     EXPRESSION_SPACE_DIM, SHAPE_SPACE_DIM, ModelData, read_model_file, resolve_model_path,
 )
-from muc_ros.body.skeleton import (
-    JOINT_NAMES, NECK_JOINT, NUM_BODY_JOINTS, NUM_HAND_JOINTS, NUM_JOINTS, kinematic_levels,
-)
+from muc_ros.body.skeleton import JOINT_NAMES, NECK_JOINT, NUM_BODY_JOINTS, NUM_HAND_JOINTS, NUM_JOINTS
 
 log = logging.getLogger(__name__)
 _said_embedded: list = []  # the embedded-model notice is logged once per process
@@ -44,16 +44,6 @@ class BodyOutput:
     joints: torch.Tensor
     skinned_joints: torch.Tensor
     full_pose: torch.Tensor
-
-
-def _sparse_if_sparse(matrix: torch.Tensor, max_density: float = 0.25) -> torch.Tensor:
-    """A CSR copy of a mostly-zero 2-D matrix (skinning weights have a few joints per vertex), else
-    the matrix itself. `csr @ dense` gives the same sums as the dense product, several times faster."""
-    if matrix.count_nonzero().item() > max_density * matrix.numel():
-        return matrix
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # "sparse CSR support is in beta"
-        return matrix.to_sparse_csr()
 
 
 def _neck_chain(parents: np.ndarray) -> list:
@@ -88,26 +78,21 @@ class BodyModel(nn.Module):
         self.flat_hand_mean = flat_hand_mean
         self.use_face_contour = use_face_contour
         self.joint_names = list(JOINT_NAMES)
-        nv = data.num_vertices
         opts = dict(dtype=dtype, device=device)
 
         def buf(name: str, value, **kw) -> None:
             self.register_buffer(name, torch.as_tensor(np.ascontiguousarray(value), **(kw or opts)), persistent=False)
 
         dirs = np.concatenate([data.betadirs[:, :, :self.num_betas], data.exprdirs[:, :, :self.num_expression]], 2)
+        self.has_posedirs = data.posedirs is not None
+        blend = np.concatenate([dirs, data.posedirs], 2) if self.has_posedirs else dirs  # (V, 3, C [+ 486])
         buf("v_template", data.v_template)
-        buf("shape_dirs", dirs.reshape(nv * 3, -1).T)  # (C, V*3)
+        # Planar vertex order (all x, then y, then z): row k of blend_dirs is blend shape k as (3, V).
+        buf("rest_planar", data.v_template.T.reshape(-1))  # (3V,)
+        buf("blend_dirs", blend.transpose(2, 1, 0).reshape(blend.shape[2], -1))  # (C [+ 486], 3V)
         buf("j_template", data.j_regressor @ data.v_template)  # (J, 3)
         buf("j_shape_dirs", np.einsum("jv,vkc->cjk", data.j_regressor, dirs).reshape(dirs.shape[2], -1))  # (C, J*3)
-        self.has_posedirs = data.posedirs is not None
-        if self.has_posedirs:
-            # Dense: (486, V*3), applied as feat @ P (a GEMV at batch 1, twice as fast as P^T @ feat^T
-            # on the CPU). Mostly zero: CSR of P^T (V*3, 486), applied as P^T @ feat^T.
-            buf("posedirs", data.posedirs.reshape(nv * 3, -1).T)
-            sparse = _sparse_if_sparse(self.posedirs.T.contiguous())
-            self.posedirs = sparse if sparse.layout == torch.sparse_csr else self.posedirs
         buf("lbs_weights", data.weights)
-        self.register_buffer("skin_weights", _sparse_if_sparse(self.lbs_weights), persistent=False)
         longs = dict(dtype=torch.long, device=device)
         buf("faces", data.faces, **longs)
         buf("parents", data.parents, **longs)
@@ -125,10 +110,22 @@ class BodyModel(nn.Module):
                                      f"(components in {data.path})")
                 buf(f"hand_components_{side}", comps[:num_pca_comps])
             buf(f"hand_mean_{side}", np.zeros(45) if flat_hand_mean else mean)
-        self._levels = [torch.tensor(level, dtype=torch.long, device=device)
-                        for level in kinematic_levels(list(data.parents))]
+        self._tree = KinematicTree.of(data.parents.tolist(), device)
         self.vt = None if data.vt is None else torch.as_tensor(data.vt, dtype=torch.float32)
         self.ft = None if data.ft is None else torch.as_tensor(data.ft, dtype=torch.long)
+        self._pack()
+
+    def _pack(self) -> None:
+        """oneDNN copies of the constant matrices for the current device and dtype (None: plain matmul)."""
+        self._packed_blend = pack(self.blend_dirs)
+        self._packed_skin = pack(self.lbs_weights.T)
+
+    def __getstate__(self) -> dict:  # copy.deepcopy, pickle: packed copies have no storage to copy
+        return {**super().__getstate__(), "_packed_blend": None, "_packed_skin": None}
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        self._pack()
 
     # ---------------------------------------------------------------- properties
     @property
@@ -154,7 +151,8 @@ class BodyModel(nn.Module):
 
     def _apply(self, fn, recurse=True):
         out = super()._apply(fn, recurse)
-        self._levels = [lv.to(self.parents.device) for lv in self._levels]
+        self._tree = self._tree.to(self.parents.device)
+        self._pack()
         return out
 
     # ---------------------------------------------------------------- input checks
@@ -228,24 +226,24 @@ class BodyModel(nn.Module):
                             self._coeffs("expression", expression, self.num_expression, bsz)], 1)
         trans = self._flat("transl", transl, 3, bsz)
 
-        v_posed = self.v_template + (coeffs @ self.shape_dirs).reshape(bsz, -1, 3)
-        j_rest = self.j_template + (coeffs @ self.j_shape_dirs).reshape(bsz, NUM_JOINTS, 3)
         rot = axis_angle_to_matrix(full_pose)  # (B, J, 3, 3)
-        if self.has_posedirs:
+        blend_in = coeffs
+        if self.has_posedirs:  # pose-corrective inputs: R - I of every non-root joint
             eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
-            feat = (rot[:, 1:] - eye).reshape(bsz, -1)
-            offsets = feat @ self.posedirs if self.posedirs.layout == torch.strided else (self.posedirs @ feat.T).T
-            v_posed = v_posed + offsets.reshape(bsz, -1, 3)
-        posed_joints, skin_r, skin_t = rigid_transforms(rot, j_rest, self.parents, self._levels)
-        vertices = skin(v_posed, self.skin_weights, skin_r, skin_t)
+            blend_in = torch.cat([coeffs, (rot[:, 1:] - eye).reshape(bsz, -1)], 1)
+        v_posed = fixed_product(blend_in, self.blend_dirs, self._packed_blend, self.rest_planar)  # (B, 3V)
+        j_rest = self.j_template + (coeffs @ self.j_shape_dirs).reshape(bsz, NUM_JOINTS, 3)
+        posed_joints, skin_r, skin_t = self._tree.transforms(rot, j_rest)
+        blended = fixed_product(transform_rows(skin_r, skin_t), self.lbs_weights.T, self._packed_skin)
+        vertices = skin(v_posed.reshape(bsz, 3, -1), blended.reshape(bsz, 3, 4, -1), trans)
 
-        parts = [posed_joints, vertices[:, self.vertex_joint_ids],
+        skinned_joints = posed_joints + trans[:, None]
+        parts = [skinned_joints, vertices[:, self.vertex_joint_ids],
                  landmarks_from_faces(vertices, self.lmk_face_vertices, self.lmk_bary)]
         if self.use_face_contour:
             parts.append(self._contour_landmarks(vertices, rot))
-        joints = torch.cat(parts, 1) + trans[:, None]
-        return BodyOutput(vertices=vertices + trans[:, None], joints=joints,
-                          skinned_joints=posed_joints + trans[:, None], full_pose=full_pose)
+        return BodyOutput(vertices=vertices, joints=torch.cat(parts, 1), skinned_joints=skinned_joints,
+                          full_pose=full_pose)
 
     def _contour_landmarks(self, vertices: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
         """The 17 face-contour landmarks, chosen from a table by the head's yaw (whole-degree bins,
