@@ -17,6 +17,7 @@ from typing import Dict, List
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
+from muc_ros.cli_options import add_threads_option, set_threads
 
 METRIC_NAMES = {"pa_mpjpe": "PA-MPJPE", "mpjpe": "MPJPE", "pa_mpvpe": "PA-MPVPE",
                 "pa_mpvpe_hands": "PA-MPVPE hands", "pa_mpvpe_face": "PA-MPVPE face"}
@@ -117,7 +118,6 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    import torch
     from tqdm import tqdm
 
     from muc_ros.bag.replay import replay_bag
@@ -125,7 +125,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from muc_ros.bag.sim_bag import write_sim_bag
     from muc_ros.fusion.pipeline import FusionPipeline
 
-    torch.set_num_threads(args.threads)
+    set_threads(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     recording, fused_bag = out / "recording", out / "fused.mcap"
@@ -183,5 +183,5 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=3, help="scene seed (default: %(default)s)")
     p.add_argument("--mode", default="jrn+srn", choices=("jrn+srn", "jrn", "average"),
                    help="fusion mode (default: %(default)s)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default: %(default)s)")
+    add_threads_option(p)
     p.set_defaults(func=run_demo)

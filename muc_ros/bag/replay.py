@@ -241,7 +241,7 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             infos.setdefault(_namespace(message.topic), reader.deserialize(message))
         started = time.perf_counter()
         copied = (settings.view_topics if inputs == "views" else input_topics) + info_topics + gt_topics
-        with BagWriter(out_path, overwrite=overwrite) as writer:
+        with BagWriter(out_path, overwrite=overwrite, background=True) as writer:
             for name in copied:
                 writer.add_topic(name, by_name[name].msgtype, qos=by_name[name].qos or (DEFAULT_QOS,))
             if inputs == "images":

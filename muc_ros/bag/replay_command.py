@@ -7,6 +7,7 @@ import sys
 from typing import Any, Dict, List
 
 from muc_ros.bag.io import BagError
+from muc_ros.cli_options import add_threads_option, set_threads
 
 
 def _parameter(text: str) -> tuple:
@@ -47,6 +48,7 @@ def run_replay(args: argparse.Namespace) -> int:
     from muc_ros.bag.replay import replay_bag
     from muc_ros.ros.params import ParameterError
 
+    set_threads(args)
     try:
         params = collect_params(args)
         with tqdm(unit="msg", desc="replay", disable=args.quiet) as bar:
@@ -88,6 +90,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--encoder", default="simulated", help="encoder backend for --inputs images (default simulated)")
     p.add_argument("--encoder-seed", type=int, default=0,
                    help="seed of the simulated encoder (use the bag's --seed to reproduce `muc-ros sim`)")
+    add_threads_option(p)
     p.add_argument("--force", action="store_true", help="replace the output if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_replay)

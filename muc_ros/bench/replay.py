@@ -34,13 +34,22 @@ def _pipeline(body_model):
 
 
 def run(quick: bool) -> List[BenchRow]:
+    previous_threads = torch.get_num_threads()
+    threads = 1  # as `muc-ros replay` runs by default (--threads)
+    torch.set_num_threads(threads)
+    try:
+        return _rows(quick, threads)
+    finally:
+        torch.set_num_threads(previous_threads)
+
+
+def _rows(quick: bool, threads: int) -> List[BenchRow]:
     from muc_ros.bag import convert as C
     from muc_ros.bag.io import BagReader
     from muc_ros.bag.replay import REPLAY_BATCH, replay_bag
     from muc_ros.bag.sim_bag import write_sim_bag
     from muc_ros.body import load_body_model
 
-    threads = torch.get_num_threads()
     seconds = 1.0 if quick else 10.0
     body_model = load_body_model()
     pipeline = _pipeline(body_model)

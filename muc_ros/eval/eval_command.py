@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from muc_ros.cli_options import add_threads_option, set_threads
+
 _EPILOG = """\
 examples:
   muc-ros eval                                   # shipped checkpoint, 2000 synthetic 4-camera samples
@@ -38,14 +40,13 @@ def _test_data(args: argparse.Namespace, body, model):
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    import torch
 
     from muc_ros.body import load_body_model
     from muc_ros.eval.benchmark import check_targets, evaluate
     from muc_ros.eval.report import markdown_tables, write_report
     from muc_ros.fusion.model import load_model
 
-    torch.set_num_threads(args.threads)
+    set_threads(args)
     try:
         body = load_body_model(path=args.body_model)
         model, blob = load_model(args.checkpoint)
@@ -77,6 +78,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--bags", nargs="+", help="evaluate on recorded bags instead of the simulator")
     p.add_argument("--cache", help="folder to keep the generated test set in (reused when it matches)")
     p.add_argument("--out", default="results/eval", help="output folder (default results/eval)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    add_threads_option(p)
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run_eval)
