@@ -13,15 +13,16 @@ import torch
 
 from muc_ros.body import load_body_model
 from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
+from muc_ros.encoder.landmarks.hands import hand_pose_limits
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
 from muc_ros.encoder.landmarks.tokens import token_shapes
 from muc_ros.encoder.landmarks.topology import SMPLX_JOINT_OF_LANDMARK, body_pose_limits
 from muc_ros.eval.metrics import pa_mpjpe
 from muc_ros.fusion.body_io import run_body
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from muc_ros.sim.cameras import sample_rig
 from muc_ros.sim.landmark_views import LandmarkNoise, LandmarkViewModel, synthetic_landmarks
-from muc_ros.sim.poses import sample_body_pose
+from muc_ros.sim.poses import sample_body_pose, sample_hand_pose
 from muc_ros.sim.scene import PELVIS_HEIGHT_M, params_in_cameras, rest_pelvis, world_params
 
 torch.set_num_threads(1)
@@ -32,12 +33,15 @@ def model():
     return load_body_model()
 
 
-def scene(model, seed: int, num_cameras: int = 3, random_shape: bool = False):
-    """A random pose seen by a random rig: world params, 127 + 55 world joints, cameras, pelvis_rest."""
+def scene(model, seed: int, num_cameras: int = 3, random_shape: bool = False, hands_and_jaw: bool = False):
+    """A random pose seen by a random rig: world params, 127 + 55 world joints, cameras, pelvis_rest.
+    hands_and_jaw: random finger poses and jaw opening (else flat hands, closed jaw)."""
     rng = np.random.default_rng([seed, 7])
     betas = np.clip(rng.normal(0, 1, 10), -2, 2).astype(np.float32) if random_shape else np.zeros(10, np.float32)
-    pose = {"body_pose": sample_body_pose(rng), "left_hand_pose": np.zeros(45, np.float32),
-            "right_hand_pose": np.zeros(45, np.float32), "jaw_pose": np.zeros(3, np.float32), "betas": betas,
+    jaw = np.array([rng.uniform(0.0, 0.4) if hands_and_jaw else 0.0, 0.0, 0.0], np.float32)
+    hands = {f"{side}_hand_pose": sample_hand_pose(rng, side) if hands_and_jaw else np.zeros(45, np.float32)
+             for side in ("left", "right")}
+    pose = {"body_pose": sample_body_pose(rng), **hands, "jaw_pose": jaw, "betas": betas,
             "expression": np.zeros(10, np.float32), "yaw": rng.uniform(-np.pi, np.pi)}
     pelvis = rest_pelvis(model, betas)
     world = world_params(pose, pelvis)
@@ -94,6 +98,58 @@ def test_fit_recovers_the_pose_from_perfect_landmarks(model):
     assert np.mean(transl_errors) < 0.03
 
 
+def test_hands_and_jaw_from_perfect_landmarks_through_the_estimator(model):
+    """Perfect detector (every hand and face in view found): the estimator's hand poses and jaw.
+    Measured over 8 scenes x 3 cameras: finger-joint angle error 4.1 deg mean (48 hands), jaw |error|
+    0.031 rad (16 faces; the face rig assumes the neck and head at rest, posed necks bend the face)."""
+    views_model = LandmarkViewModel(model, LandmarkNoise.clean())
+    hand_err, jaw_err = [], []
+    for seed in range(8):
+        world, joints, skinned, cameras, pelvis = scene(model, 100 + seed, hands_and_jaw=True)
+        for e in views_model.simulate(joints, skinned, cameras, 0, np.random.default_rng(seed)):
+            if e is None:
+                continue
+            for k, side in enumerate(("left", "right")):
+                if e.hand_tokens[k, 14]:
+                    fitted, true = (axis_angle_to_matrix(torch.as_tensor(getattr(p, f"{side}_hand_pose"))
+                                                         .reshape(15, 3)) for p in (e.params, world))
+                    hand_err.append(float(matrix_to_axis_angle(fitted.transpose(1, 2) @ true).norm(dim=-1).mean()))
+            if e.task_tokens[3, 14]:
+                jaw_err.append(abs(float(e.params.jaw_pose[0] - world.jaw_pose[0])))
+    print(f"perfect landmarks: {len(hand_err)} hands, finger-joint angle error "
+          f"{np.degrees(np.mean(hand_err)):.1f} deg; "
+          f"{len(jaw_err)} faces, jaw |error| {np.mean(jaw_err):.3f} rad")
+    assert len(hand_err) >= 16 and len(jaw_err) >= 6
+    assert np.degrees(np.mean(hand_err)) < 6.0
+    assert np.mean(jaw_err) < 0.05
+
+
+def test_the_face_mesh_turns_the_head(model):
+    """Noisy simulated views whose face was estimated: the head's rotation comes from the face mesh.
+    Measured: 2.3 deg mean error of the head's global rotation over 11 views (the pose landmarks
+    alone: 15 deg on 25 such views)."""
+    estimator = LandmarkEstimator(model, warm_start=False)
+
+    def head(params) -> torch.Tensor:
+        local = np.concatenate([params.global_orient[None], params.body_pose.reshape(21, 3)])
+        return estimator.skeleton.forward_kinematics(axis_angle_to_matrix(torch.as_tensor(local)[None]))[2][0, 15]
+
+    errors = []
+    for seed in range(12):
+        world, joints, skinned, cameras, pelvis = scene(model, 300 + seed, hands_and_jaw=True)
+        estimator.intrinsics = {c.camera_id: c.intrinsics for c in cameras}
+        landmarks = synthetic_landmarks(joints, skinned, cameras, LandmarkNoise(), np.random.default_rng(seed))
+        views = [ViewInput(0, c.camera_id, "f", lm) for c, lm in zip(cameras, landmarks)]
+        for e, truth in zip(estimator.estimate(views), params_in_cameras(world, pelvis, cameras)):
+            if e is not None and e.task_tokens[3, 14]:
+                assert e.task_tokens[6 + 15, 14] == 1.0  # the head's joint token says where it came from
+                turn = head(e.params).T @ head(truth)
+                errors.append(float(torch.acos(((turn.trace() - 1) / 2).clamp(-1.0, 1.0))))
+    print(f"head rotation from the face mesh, {len(errors)} views: {np.degrees(np.mean(errors)):.1f} deg mean error")
+    assert len(errors) >= 6
+    assert np.degrees(np.mean(errors)) < 5.0
+
+
 def test_fit_is_deterministic_and_warm_starts_per_camera(model):
     world, joints, skinned, cameras, _ = scene(model, 11, num_cameras=1)
     lm = synthetic_landmarks(joints, skinned, cameras, LandmarkNoise(), np.random.default_rng(3))[0]
@@ -113,18 +169,28 @@ def test_fit_is_deterministic_and_warm_starts_per_camera(model):
     assert np.abs(fitted[0] - fitted[1]).max() < 0.025  # the warm start lands on (nearly) the same posed body
 
 
-def test_fit_respects_joint_limits_and_estimates_only_the_body(model):
+def test_fit_respects_joint_limits_and_flags_what_it_estimated(model):
     world, joints, skinned, cameras, _ = scene(model, 5, num_cameras=4)
     estimates = LandmarkViewModel(model).simulate(joints, skinned, cameras, 0, np.random.default_rng(1))
     lo, hi = body_pose_limits()
+    hand_rows = {"left": (25, 40), "right": (40, 55)}
     for e in estimates:
         v = e.validated()
         assert v.task_tokens.shape == token_shapes()["task_tokens"]
         assert v.hand_tokens.shape == token_shapes()["hand_tokens"]
         assert np.all(v.params.body_pose > lo - 0.15) and np.all(v.params.body_pose < hi + 0.15)
-        assert not v.params.left_hand_pose.any() and not v.params.jaw_pose.any() and not v.params.betas.any()
-        assert np.all(v.joint_confidence[22:] == 0.0)  # jaw, eyes, fingers: not estimated
-        assert np.all((v.joint_confidence[:22] >= 0.0) & (v.joint_confidence[:22] <= 1.0))
+        assert not v.params.betas.any() and np.all(v.joint_confidence[23:25] == 0.0)  # eyes, shape: never estimated
+        assert np.all((v.joint_confidence >= 0.0) & (v.joint_confidence <= 1.0))
+        for k, side in enumerate(("left", "right")):
+            estimated = bool(v.hand_tokens[k, 14])
+            assert np.array_equal(v.hand_tokens[k], v.task_tokens[4 + k])
+            assert estimated == bool(getattr(v.params, f"{side}_hand_pose").any())
+            assert estimated == bool(np.all(v.joint_confidence[slice(*hand_rows[side])] > 0))
+            hlo, hhi = hand_pose_limits(side)
+            assert np.all(getattr(v.params, f"{side}_hand_pose") > hlo - 0.15)
+            assert np.all(getattr(v.params, f"{side}_hand_pose") < hhi + 0.15)
+        face = bool(v.task_tokens[3, 14])
+        assert face == bool(v.params.jaw_pose.any()) == bool(v.params.expression.any()) == (v.joint_confidence[22] > 0)
         assert v.encoder_name == "landmarks"
 
 

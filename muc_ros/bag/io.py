@@ -26,7 +26,6 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
 from muc_ros import __version__
-from muc_ros.bag.background import BackgroundCalls
 from muc_ros.bag.typestore import UnknownMessageType, ensure_type, message_definition, muc_typestore
 
 _INFINITE = QosTime(sec=2147483647, nsec=4294967295)
@@ -199,13 +198,11 @@ class BagWriter:
     concatenated definition (nested types included), channels with `offered_qos_profiles` and
     `topic_type_hash` (RIHS01) metadata, zstd chunks with CRCs (so damage is detected on reading),
     and a 'rosbag2' metadata record. Use as a context manager: a clean exit renames the temporary
-    output into place, an exception removes it. background=True hands the records to a writer
-    thread (compression and CRCs then overlap with the caller's work); errors still surface in
-    write() or at the end of the 'with' block.
+    output into place, an exception removes it.
     """
 
     def __init__(self, path: os.PathLike | str, store: Optional[Typestore] = None, overwrite: bool = False,
-                 compress: bool = True, background: bool = False):
+                 compress: bool = True):
         self.path = Path(path)
         self.store = store or muc_typestore()
         self.single_file = self.path.suffix == ".mcap"
@@ -217,8 +214,6 @@ class BagWriter:
         self._bag_name = self.path.stem if self.single_file else self.path.name
         self._overwrite = overwrite
         self._compression = CompressionType.ZSTD if compress else CompressionType.NONE
-        self._background = background
-        self._calls: Optional[BackgroundCalls] = None
         self._stream = None
         self._mcap: Optional[McapWriter] = None
         self._schemas: Dict[str, int] = {}
@@ -237,8 +232,6 @@ class BagWriter:
         self._stream = open(self._tmp_root / f"{self._bag_name}.mcap", "wb")
         self._mcap = McapWriter(self._stream, compression=self._compression, enable_crcs=True)
         self._mcap.start(profile="ros2", library=f"muc_ros {__version__}")
-        if self._background:
-            self._calls = BackgroundCalls(self._add_message, name=f"bag-writer {self.path.name}")
         return self
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = (DEFAULT_QOS,),
@@ -269,37 +262,23 @@ class BagWriter:
         if out is None:
             raise BagError(f"{self.path}: topic {topic} was not added before writing")
         t = int(log_time_ns)
-        record = (out.channel, t, out.count, bytes(data))
-        if self._calls is not None:
-            self._calls.submit(*record)
-        else:
-            self._add_message(*record)
+        try:
+            self._mcap.add_message(channel_id=out.channel, log_time=t, publish_time=t, sequence=out.count,
+                                   data=bytes(data))
+        except OSError as exc:
+            raise BagError(f"{self.path}: writing failed: {_describe(exc)}") from None
         out.count += 1
         self._start_ns = t if self._start_ns is None else min(self._start_ns, t)
         self._end_ns = max(self._end_ns, t)
-
-    def _add_message(self, channel: int, log_time_ns: int, sequence: int, data: bytes) -> None:
-        try:
-            self._mcap.add_message(channel_id=channel, log_time=log_time_ns, publish_time=log_time_ns,
-                                   sequence=sequence, data=data)
-        except OSError as exc:
-            raise BagError(f"{self.path}: writing failed: {_describe(exc)}") from None
 
     def write_msg(self, topic: str, log_time_ns: int, msg) -> None:
         """Serialize a rosbags message of this writer's store and append it."""
         self.write(topic, log_time_ns, self.store.serialize_cdr(msg, msg.__msgtype__))
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        mcap, stream, calls = self._mcap, self._stream, self._calls
+        mcap, stream = self._mcap, self._stream
+        self._mcap = self._stream = None
         try:
-            if calls is not None:
-                self._calls = None
-                try:
-                    calls.close()  # every queued record written (or the first error raised)
-                except BagError:
-                    if exc_type is None:
-                        raise
-            self._mcap = self._stream = None
             if exc_type is None:
                 info = self._metadata()
                 mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False)})

@@ -1,9 +1,12 @@
-"""Benchmark of the "landmarks" encoder backend: per-image latency split into landmarks (MediaPipe),
-fitting (Levenberg-Marquardt on the skeleton, translation included) and message (boxes, tokens, ViewEstimate,
-muc_msgs message), on a rendered 480 x 640 image of the embedded body.
+"""Benchmark of the "landmarks" encoder backend: per-image latency split into landmarks (MediaPipe
+Holistic: pose, hands, face mesh), fitting (Levenberg-Marquardt: body with translation, both hands,
+jaw and expression) and message (boxes, tokens, ViewEstimate, muc_msgs message), on a rendered
+480 x 640 image of the embedded body 2 m from the camera, arms out, fingers half curled (MediaPipe
+finds its hands and face there).
 
-Baselines measured in the same run: the fit against 100 Adam steps on the same cost (the "few
-optimiser steps" alternative), and the whole image against MediaPipe alone.
+Baselines measured in the same run: the body fit against 100 Adam steps on the same cost (the
+"few optimiser steps" alternative), Holistic against the pose-only solution, and the whole image
+against MediaPipe alone.
 """
 
 from __future__ import annotations
@@ -43,8 +46,9 @@ def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
 def run(quick: bool) -> List[BenchRow]:
     from muc_ros.bag.convert import view_to_msg
     from muc_ros.body import load_body_model
-    from muc_ros.encoder.landmarks.detector import MediaPipePoseDetector
+    from muc_ros.encoder.landmarks.detector import MediaPipeDetector
     from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
+    from muc_ros.encoder.landmarks.parts import PartFitter
     from muc_ros.fusion.body_io import run_body
     from muc_ros.sim.render import face_colours, render_view
     from muc_ros.types import SmplxParams
@@ -58,30 +62,45 @@ def run(quick: bool) -> List[BenchRow]:
         focal = 0.5 * width / np.tan(np.deg2rad(25.0))
         k = np.array([[focal, 0, width / 2], [0, focal, height / 2], [0, 0, 1.0]])
         pose = np.zeros((21, 3), np.float32)
-        pose[15], pose[16], pose[17] = (0, 0, -1.1), (0, 0, 1.1), (0, -0.8, 0)
+        step_arms_forward = {16: (0, -0.8, -0.6), 17: (0, 0.8, 0.6), 1: (-0.4, 0, 0), 2: (0.3, 0, 0), 5: (0.4, 0, 0)}
+        for joint, value in step_arms_forward.items():  # body joint number -> axis-angle
+            pose[joint - 1] = value
+        curl = np.zeros((5, 3, 3), np.float32)
+        curl[:4, :, 2] = 0.5 * np.array([1.4, 1.6, 1.0])
         rest = run_body(model, [SmplxParams()]).skinned_joints[0, 0].numpy()
         params = SmplxParams(global_orient=np.array([np.pi, 0, 0], np.float32), body_pose=pose.reshape(63),
-                             transl=(np.array([0.0, 0.1, 3.2]) - rest).astype(np.float32))
+                             left_hand_pose=-curl.reshape(45), right_hand_pose=curl.reshape(45),
+                             transl=(np.array([0.0, -0.3, 2.0]) - rest).astype(np.float32))
         mesh = run_body(model, [params]).vertices[0].numpy()
         faces = model.faces.numpy()
         image = render_view(mesh, faces, k, (width, height), face_colours(faces, model.vertex_region.numpy()))
 
-        detector = MediaPipePoseDetector(static_image_mode=False)
+        detector = MediaPipeDetector("holistic", static_image_mode=False)
+        pose_only = MediaPipeDetector("pose", static_image_mode=False)
         landmarks = detector.detect("cam0", image)
         if landmarks is None:
             raise RuntimeError("MediaPipe found no person in the benchmark image")
+        found = [name for name in ("left_hand", "right_hand", "face") if getattr(landmarks, name) is not None]
         estimator = LandmarkEstimator(model, intrinsics={"cam0": (focal, focal, width / 2, height / 2)})
         view = ViewInput(0, "cam0", "cam0_optical_frame", landmarks)
         target = estimator.target([view])
         fitter = estimator.fitter
 
         t_landmarks = time_ms(lambda: detector.detect("cam0", image), repeats)
+        t_pose_only = time_ms(lambda: pose_only.detect("cam0", image), repeats)
         t_fit_cold = time_ms(lambda: fitter.fit(target), repeats)
         cold = fitter.fit(target)
         t_fit_warm = time_ms(lambda: fitter.fit(target, init=cold.state), repeats)
         cpu_fit_cold = time_ms(lambda: fitter.fit(target), repeats, warmup=1, clock=time.process_time)
         t_adam = time_ms(lambda: _adam_fit(fitter, target, ADAM_STEPS), 2 if quick else 10, warmup=1)
-        t_message = time_ms(lambda: view_to_msg(estimator.build(view, cold, 0, False)), repeats)
+        part_input = [("cam0", 0, landmarks.validated())]
+        cold_parts = PartFitter(model, warm_start=False)
+        t_parts_cold = time_ms(lambda: cold_parts.fit(part_input), repeats)
+        part_stamps = iter(range(1, 10**9))
+        t_parts_warm = time_ms(
+            lambda: estimator.parts.fit([("cam0", next(part_stamps) * 33_000_000, part_input[0][2])]), repeats)
+        parts = cold_parts.fit(part_input)[0]
+        t_message = time_ms(lambda: view_to_msg(estimator.build(view, cold, 0, False, parts)), repeats)
         estimator.reset()
         stamps = iter(range(1, 10**9))
         t_total = time_ms(lambda: [view_to_msg(e) for e in estimator.estimate(
@@ -90,21 +109,31 @@ def run(quick: bool) -> List[BenchRow]:
         cold_estimator = LandmarkEstimator(model, warm_start=False)
         t_batch = time_ms(lambda: cold_estimator.estimate(batch), repeats)
         detector.close()
+        pose_only.close()
     finally:
         torch.set_num_threads(threads)
-    note = "1 torch thread, CPU, 480x640 rendered image, MediaPipe tracking mode"
+    note = (f"1 torch thread, CPU, 480x640 rendered image, MediaPipe tracking mode; found: "
+            f"{', '.join(found) or 'no hands or face'}")
     adam = f"Adam x{ADAM_STEPS}"
+    body = "body LM"
     return [
-        BenchRow(GROUP, "landmarks (MediaPipe pose, per image)", t_landmarks, "ms", note=note),
-        BenchRow(GROUP, f"fitting, cold start ({fitter.iterations} LM iterations)", t_fit_cold, "ms", t_adam, adam,
-                 target="<= 20 ms", note=note),
-        BenchRow(GROUP, f"fitting, warm start ({fitter.warm_iterations} LM iterations)", t_fit_warm, "ms", t_adam, adam,
-                 target="<= 20 ms", note=note),
-        BenchRow(GROUP, "fitting, cold start, CPU time of this process", cpu_fit_cold, "ms", t_adam, adam,
-                 target="<= 20 ms", note=note + "; process_time, insensitive to other load"),
+        BenchRow(GROUP, "landmarks (MediaPipe Holistic, per image)", t_landmarks, "ms", t_pose_only,
+                 "pose solution alone", note=note),
+        BenchRow(GROUP, f"fitting body, cold start ({fitter.iterations} LM iterations)", t_fit_cold, "ms", t_adam, adam,
+                 note=note),
+        BenchRow(GROUP, f"fitting body, warm start ({fitter.warm_iterations} LM iterations)", t_fit_warm, "ms", t_adam,
+                 adam, note=note),
+        BenchRow(GROUP, "fitting body, cold start, CPU time of this process", cpu_fit_cold, "ms", t_adam, adam,
+                 note=note + "; process_time, insensitive to other load"),
+        BenchRow(GROUP, "fitting hands + face, cold start", t_parts_cold, "ms", t_fit_cold, body, note=note),
+        BenchRow(GROUP, "fitting hands + face, warm start", t_parts_warm, "ms", t_fit_warm, body, note=note),
+        BenchRow(GROUP, "fitting in all, warm start (body + hands + face)", t_fit_warm + t_parts_warm, "ms",
+                 t_fit_warm, body, target="<= 20 ms", note=note),
+        BenchRow(GROUP, "fitting in all, cold start (body + hands + face)", t_fit_cold + t_parts_cold, "ms",
+                 t_fit_cold, body, target="<= 20 ms", note=note),
         BenchRow(GROUP, "message (boxes, tokens, ViewEstimate, muc_msgs)", t_message, "ms", note=note),
         BenchRow(GROUP, "total per image (video: tracking + warm fit)", t_total, "ms", t_landmarks, "MediaPipe alone",
                  target="<= 80 ms", note=note),
-        BenchRow(GROUP, "4 views fitted in one batch (cold), per view", t_batch / 4, "ms", t_fit_cold + t_message,
-                 "1 view alone", note=note),
+        BenchRow(GROUP, "4 views fitted in one batch (cold), per view", t_batch / 4, "ms",
+                 t_fit_cold + t_parts_cold + t_message, "1 view alone", note=note),
     ]

@@ -1,8 +1,9 @@
 """Landmark-style view model: what the "landmarks" encoder would publish for a simulated view.
 
-Instead of corrupting parameters (views.py), this corrupts what MediaPipe's pose landmarker outputs
-and then runs the backend's own estimator (fit, tokens, message) on it, so a fusion network
-trained on these views sees exactly the token space and the error structure of the real backend.
+Instead of corrupting parameters (views.py), this corrupts what MediaPipe Holistic outputs (pose,
+hands, face mesh) and then runs the backend's own estimator (fits, tokens, message) on it, so a
+fusion network trained on these views sees exactly the token space and the error structure of the
+real backend.
 
 Per camera, from the true body (its 127 smplx joints, topology.SMPLX_JOINT_OF_LANDMARK):
 - world landmarks: the true points in the camera axes, hip-centred, plus N(0, s^2) with
@@ -12,8 +13,22 @@ Per camera, from the true body (its 127 smplx joints, topology.SMPLX_JOINT_OF_LA
 - visibility: (1 - o) x (face landmarks) how frontal the face is, plus N(0, 0.1^2), clipped;
   presence: inside the image;
 - gross failures (probability gross_prob per view): left and right limbs swapped, MediaPipe's most
-  common blunder, which no visibility flags.
-LandmarkNoise.clean() turns all of it off (a perfect detector), for tests of the fit itself.
+  common blunder, which no visibility flags; Holistic then crops each hand around the wrong wrist,
+  so the two hands' landmarks swap sides too;
+- hands (21 landmarks from the true wrist, finger joints and fingertips, hands.py) and the face
+  mesh (the 51 points at MEDIAPIPE_OF_SMPLX_FACE from the true SMPL-X face landmarks; the mesh's
+  other 417 points stay zero, nothing reads them): x, y the projection, z the depth relative to
+  the wrist / face centre in pixels on the scale of x, plus N(0, (sigma x part size)^2) with twice
+  that in depth; before that, each true point moves by N(0, part_shape_sigma_m^2) per axis, once per
+  call (so the same in every camera), since a person's hand and face proportions differ from the
+  neutral body's (on a real portrait the face fit keeps ~5 mm RMS residual). A part is found with
+  probability
+      1 - part_miss x (1 - ramp(size in pixels) x (1 - wrist occlusion))      (hands)
+      1 - part_miss x (1 - ramp(size in pixels) x frontal)                   (face)
+  ramp rising from 0 at *_min_px to 1 at *_full_px, and never when its root (wrist, nose tip)
+  projects outside the image or, for the face, when it looks away from the camera.
+LandmarkNoise.clean() turns all of it off (a perfect detector that finds every hand and face in
+view), for tests of the fits themselves.
 """
 
 from __future__ import annotations
@@ -25,6 +40,10 @@ import numpy as np
 
 from muc_ros.encoder.landmarks.detector import PoseLandmarks, in_image
 from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
+from muc_ros.encoder.landmarks.face import (
+    FIRST_SMPLX_FACE_JOINT, MEDIAPIPE_OF_SMPLX_FACE, NUM_FACE_MESH, NUM_SMPLX_FACE,
+)
+from muc_ros.encoder.landmarks.hands import HAND_SIDES, smplx_points_of_hand
 from muc_ros.encoder.landmarks.topology import (
     ANCHOR_JOINT_OF_LANDMARK, FACE_LANDMARKS, LANDMARK_NAMES, LEFT_HIP, RIGHT_HIP, SMPLX_JOINT_OF_LANDMARK,
 )
@@ -37,6 +56,10 @@ _FACE = np.isin(np.arange(len(LANDMARK_NAMES)), FACE_LANDMARKS)
 _MIRROR = np.array([LANDMARK_NAMES.index(n.replace("left", "#").replace("right", "left").replace("#", "right"))
                     for n in LANDMARK_NAMES])
 _HEAD = 15
+_WRIST = {"left": 20, "right": 21}
+_HAND_POINTS = {side: smplx_points_of_hand(side) for side in HAND_SIDES}
+_FACE_POINTS = np.arange(FIRST_SMPLX_FACE_JOINT, FIRST_SMPLX_FACE_JOINT + NUM_SMPLX_FACE)
+_NOSE_TIP = 13  # of the 51 face points (iBUG 30)
 
 
 @dataclass
@@ -49,6 +72,14 @@ class LandmarkNoise:
     occlusion_gain: float = 2.0
     visibility_sigma: float = 0.1
     gross_prob: float = 0.04
+    hand_sigma: float = 0.03
+    face_sigma: float = 0.01
+    part_shape_sigma_m: float = 0.002
+    part_miss: float = 1.0
+    hand_min_px: float = 15.0
+    hand_full_px: float = 45.0
+    face_min_px: float = 5.0
+    face_full_px: float = 25.0
 
     @classmethod
     def from_dict(cls, values: dict) -> "LandmarkNoise":
@@ -61,20 +92,77 @@ class LandmarkNoise:
 
     @classmethod
     def clean(cls) -> "LandmarkNoise":
-        return cls(world_sigma_m=0.0, image_sigma=0.0, visibility_sigma=0.0, gross_prob=0.0)
+        return cls(world_sigma_m=0.0, image_sigma=0.0, visibility_sigma=0.0, gross_prob=0.0, hand_sigma=0.0,
+                   face_sigma=0.0, part_shape_sigma_m=0.0, part_miss=0.0)
+
+
+def _ramp(x: float, lo: float, hi: float) -> float:
+    return float(np.clip((x - lo) / max(hi - lo, 1e-9), 0.0, 1.0))
+
+
+def _part_points(points_camera: np.ndarray, root: int, cam: Camera, sigma: float, rng: np.random.Generator
+                 ) -> np.ndarray:
+    """(N, 3) camera-frame points -> MediaPipe-style (N, 3): x, y pixels, z pixels relative to point
+    `root` on the scale of x, with noise sigma x the part's size in pixels (twice that in z)."""
+    uv = cam.project(points_camera)
+    z = (points_camera[:, 2] - points_camera[root, 2]) * cam.fx / max(float(points_camera[root, 2]), 0.1)
+    out = np.concatenate([uv, z[:, None]], 1)
+    size = float(np.max(uv.max(0) - uv.min(0)))
+    return out + rng.normal(0.0, 1.0, out.shape) * sigma * size * np.array([1.0, 1.0, 2.0])
+
+
+def _found(size_px: float, lo: float, hi: float, quality: float, miss: float, rng: np.random.Generator) -> bool:
+    return bool(rng.random() >= miss * (1.0 - _ramp(size_px, lo, hi) * quality))
+
+
+def _hands_and_face(joints_world: np.ndarray, forward: np.ndarray, head: np.ndarray, cam: Camera,
+                    occlusion: np.ndarray, mirrored: bool, shape: dict, noise: LandmarkNoise,
+                    rng: np.random.Generator) -> dict:
+    """One camera's left_hand, right_hand (21, 3) and face (468, 3) (module docstring), or None each.
+    occlusion: (55,) of this camera; shape: per-point offsets (metres) of the hands and face."""
+    out = {}
+    for side in HAND_SIDES:
+        hand = cam.to_camera(joints_world[_HAND_POINTS[side]] + shape[side])
+        uv = cam.project(hand)
+        size = float(np.max(uv.max(0) - uv.min(0)))
+        visible = hand[0, 2] > 0.1 and in_image(uv[:1], cam.width, cam.height)[0] > 0
+        seen = visible and _found(size, noise.hand_min_px, noise.hand_full_px, 1.0 - occlusion[_WRIST[side]],
+                                  noise.part_miss, rng)
+        out[f"{side}_hand"] = _part_points(hand, 0, cam, noise.hand_sigma, rng).astype(np.float32) if seen else None
+    if mirrored:  # Holistic crops each hand around the pose's (swapped) wrist
+        out["left_hand"], out["right_hand"] = out["right_hand"], out["left_hand"]
+    face_pc = cam.to_camera(joints_world[_FACE_POINTS] + shape["face"])
+    uv = cam.project(face_pc)
+    size = float(np.max(uv.max(0) - uv.min(0)))
+    toward = cam.center - head
+    facing = float(forward @ toward) / max(float(np.linalg.norm(toward)), 1e-9)
+    visible = facing > 0.0 and face_pc[_NOSE_TIP, 2] > 0.1 and in_image(
+        uv[_NOSE_TIP:_NOSE_TIP + 1], cam.width, cam.height)[0] > 0
+    out["face"] = None
+    if visible and _found(size, noise.face_min_px, noise.face_full_px, float(np.clip(facing + 0.3, 0.0, 1.0)),
+                          noise.part_miss, rng):
+        face = np.zeros((NUM_FACE_MESH, 3), np.float32)
+        centre = face_pc.mean(0, keepdims=True)
+        face[MEDIAPIPE_OF_SMPLX_FACE] = _part_points(np.concatenate([face_pc, centre]), -1, cam,
+                                                     noise.face_sigma, rng)[:-1]
+        out["face"] = face
+    return out
 
 
 def synthetic_landmarks(joints_world: np.ndarray, skinned_world: np.ndarray, cameras: Sequence[Camera],
                         noise: LandmarkNoise, rng: np.random.Generator) -> List[PoseLandmarks]:
     """One PoseLandmarks per camera for the body with smplx joints `joints_world` (127, 3) and
-    skinned joints `skinned_world` (55, 3), world frame, metres."""
-    occlusion = joint_occlusion(skinned_world, np.stack([c.center for c in cameras]))[:, ANCHOR_JOINT_OF_LANDMARK]
+    skinned joints `skinned_world` (55, 3), world frame, metres. The pose landmarks draw from `rng`
+    first, every camera, then the hands and face: their noise does not change the body's."""
+    occlusion_all = joint_occlusion(skinned_world, np.stack([c.center for c in cameras]))
+    occlusion = occlusion_all[:, ANCHOR_JOINT_OF_LANDMARK]
     forward = face_forward(skinned_world)
     points_world = joints_world[SMPLX_JOINT_OF_LANDMARK]
-    out = []
+    bodies, mirrored = [], []
     for cam, occ in zip(cameras, occlusion):
         pc = cam.to_camera(points_world)
-        if rng.random() < noise.gross_prob:
+        mirrored.append(bool(rng.random() < noise.gross_prob))
+        if mirrored[-1]:
             pc = pc[_MIRROR]
         hips = pc[[LEFT_HIP, RIGHT_HIP]].mean(0)
         grow = (1.0 + noise.occlusion_gain * occ)[:, None]
@@ -87,7 +175,7 @@ def synthetic_landmarks(joints_world: np.ndarray, skinned_world: np.ndarray, cam
         frontal = float(np.clip(forward @ toward / max(np.linalg.norm(toward), 1e-9) + 0.3, 0.0, 1.0))
         visibility = (1.0 - occ) * np.where(_FACE, frontal, 1.0) + rng.normal(0.0, noise.visibility_sigma, occ.shape)
         depth = max(float(hips[2]), 0.1)
-        out.append(PoseLandmarks(
+        bodies.append(dict(
             image_xy=uv.astype(np.float32),
             image_z=((pc[:, 2] - hips[2]) * cam.fx / depth).astype(np.float32),
             world=world.astype(np.float32),
@@ -96,7 +184,11 @@ def synthetic_landmarks(joints_world: np.ndarray, skinned_world: np.ndarray, cam
             width=cam.width,
             height=cam.height,
         ))
-    return out
+    shape = {name: rng.normal(0.0, noise.part_shape_sigma_m, (n, 3))
+             for name, n in (("left", 21), ("right", 21), ("face", len(_FACE_POINTS)))}
+    return [PoseLandmarks(**body, **_hands_and_face(joints_world, forward, skinned_world[_HEAD], cam, occ, mirror,
+                                                    shape, noise, rng))
+            for body, cam, occ, mirror in zip(bodies, cameras, occlusion_all, mirrored)]
 
 
 class LandmarkViewModel:

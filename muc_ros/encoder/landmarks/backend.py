@@ -1,11 +1,14 @@
-"""EncoderBackend "landmarks": MediaPipe BlazePose landmarks fitted to the SMPL-X body, offline on CPU.
+"""EncoderBackend "landmarks": MediaPipe Holistic landmarks fitted to the SMPL-X body, offline on CPU.
 
-Per image: MediaPipe finds the person and its 33 landmarks (image and world coordinates,
-visibility) -> the body's global orientation and body pose are fitted to the world landmarks
-(fitting.py) -> the translation comes from the 2D landmarks (camera.py) -> ViewEstimate with
-tokens that carry the landmarks' visibility, presence and coordinates (tokens.py). Hands, jaw,
-eyes, betas and expression are neutral with zero joint confidence: the wheel also ships hand and
-face landmark models, but this backend does not fit them yet. An image without a person gives None.
+Per image: MediaPipe Holistic finds the person, its 33 pose landmarks (image and world
+coordinates, visibility), its hands (21 landmarks each) and its face mesh (468 points) -> the
+body's global orientation, body pose and translation are fitted to the pose landmarks
+(fitting.py), each found hand's finger pose to its hand landmarks (hands.py), jaw pose and
+expression to the face mesh (face.py), whose orientation also turns the head -> ViewEstimate
+with tokens that carry the landmarks' visibility, presence and coordinates and, per hand and for
+the face, whether it was found and how well it was fitted (tokens.py). A hand or face MediaPipe
+did not find stays neutral with zero confidence; eyes and betas are never estimated. An image
+without a person gives None.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from muc_ros.encoder.base import EncoderBackend
-from muc_ros.encoder.landmarks.detector import LandmarkDetector, MediaPipePoseDetector
+from muc_ros.encoder.landmarks.detector import LandmarkDetector, MediaPipeDetector
 from muc_ros.encoder.landmarks.estimator import ENCODER_NAME, ENCODER_VERSION, LandmarkEstimator, ViewInput
 from muc_ros.encoder.landmarks.tokens import token_shapes
 from muc_ros.types import ImageFrame, InvalidInput, ViewEstimate
@@ -29,8 +32,10 @@ class LandmarkEncoder(EncoderBackend):
     intrinsics: {camera_id: (fx, fy, cx, cy)} pixels where known; other cameras are assumed to
     have a `hfov_deg` horizontal field of view and the principal point at the image centre.
     static_image_mode: run MediaPipe's detector on every image (deterministic per image) instead
-    of tracking the person from frame to frame. warm_start: start each camera's fit from its
-    previous frame's solution. detector: any LandmarkDetector (default MediaPipePoseDetector).
+    of tracking the person from frame to frame. warm_start: start each camera's fits (body, hands,
+    face) from its previous frame's solution. solution: "holistic" (pose, hands and face mesh,
+    default) or "pose" (the body alone, ~10 ms faster; hands and face neutral). detector: any
+    LandmarkDetector (default MediaPipeDetector(solution)).
     """
 
     name = ENCODER_NAME
@@ -40,9 +45,9 @@ class LandmarkEncoder(EncoderBackend):
     def __init__(self, body_model=None, body_model_path: Optional[str] = None,
                  intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,
                  hfov_deg: float = 60.0, static_image_mode: bool = False, min_detection_confidence: float = 0.5,
-                 warm_start: bool = True, detector: Optional[LandmarkDetector] = None):
-        self.detector = detector or MediaPipePoseDetector(static_image_mode=static_image_mode,
-                                                          min_detection_confidence=min_detection_confidence)
+                 warm_start: bool = True, solution: str = "holistic", detector: Optional[LandmarkDetector] = None):
+        self.detector = detector or MediaPipeDetector(solution, static_image_mode=static_image_mode,
+                                                      min_detection_confidence=min_detection_confidence)
         if body_model is None:
             from muc_ros.body import load_body_model
 

@@ -1,10 +1,13 @@
-"""Person detection + 33 BlazePose landmarks per image, behind one small interface.
+"""Person detection + 33 BlazePose landmarks per image (+ hands and face mesh), behind one small interface.
 
-MediaPipePoseDetector wraps mediapipe's pose solution (the optional extra requirements/landmarks.txt,
-`scripts/setup.sh --with-landmarks`). It ships the person detector and the "full" landmark model
-(model_complexity=1) inside the wheel, so nothing downloads at run time; complexities 0 and 2 would
-try to download and are refused here. One solution instance per camera keeps MediaPipe's tracking
-state per camera (it crops the next frame around the previous landmarks).
+Two MediaPipe solutions from the optional extra (requirements/landmarks.txt, `scripts/setup.sh
+--with-landmarks`), both with every model inside the wheel, so nothing downloads at run time:
+- MediaPipeHolisticDetector (default): mediapipe.solutions.holistic, one call gives the pose
+  (model_complexity=1, the "full" landmark model), both hands (21 landmarks each, cropped around the
+  pose's wrists, so "left" is the person's left hand) and the 468-point face mesh;
+- MediaPipePoseDetector: mediapipe.solutions.pose, the pose alone (faster; hands and face None).
+Complexities 0 and 2 would try to download and are refused. One solution instance per camera
+keeps MediaPipe's tracking state per camera (it crops the next frame around the previous landmarks).
 """
 
 from __future__ import annotations
@@ -16,12 +19,17 @@ from typing import Dict, Optional, Protocol
 import numpy as np
 
 from muc_ros.encoder.base import EncoderUnavailable
+from muc_ros.encoder.landmarks.face import NUM_FACE_MESH
+from muc_ros.encoder.landmarks.hands import NUM_HAND_LANDMARKS
 from muc_ros.encoder.landmarks.topology import NUM_LANDMARKS
 
 log = logging.getLogger(__name__)
 
 INSTALL_HINT = ("install the optional extra: scripts/setup.sh --with-landmarks "
                 "(or pip install --no-deps -r requirements/landmarks.txt)")
+
+#: PoseLandmarks fields that are None when MediaPipe did not find that part
+OPTIONAL_FIELDS = ("left_hand", "right_hand", "face")
 
 
 @dataclass
@@ -33,7 +41,11 @@ class PoseLandmarks:
     world: (33, 3) metres, origin between the hips, axes of the camera (x right, y down, z forward);
     visibility: (33,) in [0, 1], likelihood of being visible (not occluded);
     presence: (33,) in [0, 1], likelihood of lying inside the image;
-    width, height: the image size in pixels.
+    width, height: the image size in pixels;
+    left_hand, right_hand: (21, 3) the person's left / right hand landmarks (MediaPipe hand order),
+    x, y pixels, z pixels relative to the wrist on the scale of x (smaller = nearer), or None when
+    the hand was not found;
+    face: (468, 3) face-mesh points, x, y pixels, z pixels on the scale of x, or None.
     """
 
     image_xy: np.ndarray
@@ -43,14 +55,22 @@ class PoseLandmarks:
     presence: np.ndarray
     width: int
     height: int
+    left_hand: Optional[np.ndarray] = None
+    right_hand: Optional[np.ndarray] = None
+    face: Optional[np.ndarray] = None
 
     def validated(self) -> "PoseLandmarks":
         """Checked float32 copy; raises ValueError naming the field."""
         shapes = {"image_xy": (NUM_LANDMARKS, 2), "image_z": (NUM_LANDMARKS,), "world": (NUM_LANDMARKS, 3),
-                  "visibility": (NUM_LANDMARKS,), "presence": (NUM_LANDMARKS,)}
+                  "visibility": (NUM_LANDMARKS,), "presence": (NUM_LANDMARKS,), "left_hand": (NUM_HAND_LANDMARKS, 3),
+                  "right_hand": (NUM_HAND_LANDMARKS, 3), "face": (NUM_FACE_MESH, 3)}
         out = {}
         for name, shape in shapes.items():
-            arr = np.asarray(getattr(self, name), dtype=np.float32)
+            value = getattr(self, name)
+            if value is None and name in OPTIONAL_FIELDS:
+                out[name] = None
+                continue
+            arr = np.asarray(value, dtype=np.float32)
             if arr.shape != shape:
                 raise ValueError(f"PoseLandmarks.{name}: got shape {arr.shape}, expected {shape}")
             if not np.all(np.isfinite(arr)):
@@ -77,51 +97,74 @@ class LandmarkDetector(Protocol):
         """Release the models."""
 
 
-class MediaPipePoseDetector:
-    """mediapipe.solutions.pose, one instance per camera.
+def _points(landmarks, width: int, height: int) -> np.ndarray:
+    """MediaPipe NormalizedLandmarkList -> (N, 3) float32: x, y pixels, z pixels on the scale of x."""
+    norm = np.array([[p.x, p.y, p.z] for p in landmarks.landmark], dtype=np.float32)
+    return norm * np.array([width, height, width], dtype=np.float32)
 
+
+SOLUTIONS = ("holistic", "pose")
+
+
+class MediaPipeDetector:
+    """A MediaPipe solution, one instance per camera.
+
+    solution: "holistic" (default) = mediapipe.solutions.holistic: pose, both hands and the face
+    mesh in one call; the hands come from the hand landmark model run on crops around the pose's
+    wrists (no palm detector, so a hand is found where the pose puts it), the face mesh is the
+    468-point one (refine_face_landmarks off: the iris refinement costs ~15 ms and the fit does not
+    use the irises). "pose" = mediapipe.solutions.pose: the pose alone, hands and face None.
     static_image_mode: detect the person in every image (deterministic per image) instead of
-    tracking from the previous frame (faster on video). min_detection_confidence and
-    min_tracking_confidence as in MediaPipe. presence: the 0.10.21 solution graph leaves
+    tracking from the previous frame (faster on video). Holistic keeps the face region of the
+    previous call even in static mode (the same image twice gave face meshes up to 3.6 px apart
+    on a rendered body, 8 px on a portrait), so in static mode its graph is reset before each image
+    (~170 ms more per image; video mode is unaffected). min_detection_confidence and
+    min_tracking_confidence as in MediaPipe. presence: the 0.10.21 solution graphs leave
     MediaPipe's own presence at 0, so it is taken as "the landmark projects inside the image".
     """
 
-    MODEL_COMPLEXITY = 1  # the only landmark model the wheel ships
+    MODEL_COMPLEXITY = 1  # the only pose landmark model the wheel ships
 
-    def __init__(self, static_image_mode: bool = False, min_detection_confidence: float = 0.5,
-                 min_tracking_confidence: float = 0.5):
+    def __init__(self, solution: str = "holistic", static_image_mode: bool = False,
+                 min_detection_confidence: float = 0.5, min_tracking_confidence: float = 0.5):
+        if solution not in SOLUTIONS:
+            raise ValueError(f"landmarks encoder: solution {solution!r}, expected one of {SOLUTIONS}")
         try:
             import mediapipe as mp
         except ImportError as exc:
             raise EncoderUnavailable(f"the landmarks encoder needs mediapipe ({exc}); {INSTALL_HINT}") from exc
-        self._pose_cls = mp.solutions.pose.Pose
-        self.static_image_mode = static_image_mode
-        self.min_detection_confidence = min_detection_confidence
-        self.min_tracking_confidence = min_tracking_confidence
+        self.solution = solution
+        self._factory = mp.solutions.holistic.Holistic if solution == "holistic" else mp.solutions.pose.Pose
+        self._options = dict(static_image_mode=static_image_mode, model_complexity=self.MODEL_COMPLEXITY,
+                             smooth_landmarks=not static_image_mode, enable_segmentation=False,
+                             min_detection_confidence=min_detection_confidence,
+                             min_tracking_confidence=min_tracking_confidence)
+        if solution == "holistic":
+            self._options["refine_face_landmarks"] = False
+        self._reset_each_image = static_image_mode and solution == "holistic"
         self._solutions: Dict[str, object] = {}
 
     def _solution(self, camera_id: str):
         if camera_id not in self._solutions:
-            self._solutions[camera_id] = self._pose_cls(
-                static_image_mode=self.static_image_mode,
-                model_complexity=self.MODEL_COMPLEXITY,
-                smooth_landmarks=not self.static_image_mode,
-                enable_segmentation=False,
-                min_detection_confidence=self.min_detection_confidence,
-                min_tracking_confidence=self.min_tracking_confidence,
-            )
+            self._solutions[camera_id] = self._factory(**self._options)
         return self._solutions[camera_id]
 
     def detect(self, camera_id: str, rgb: np.ndarray) -> Optional[PoseLandmarks]:
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"camera '{camera_id}': image must be (H, W, 3) uint8 RGB, got {rgb.shape} {rgb.dtype}")
-        result = self._solution(camera_id).process(np.ascontiguousarray(rgb))
+        solution = self._solution(camera_id)
+        if self._reset_each_image:
+            solution.reset()
+        result = solution.process(np.ascontiguousarray(rgb))
         if result.pose_landmarks is None or result.pose_world_landmarks is None:
             return None
         height, width = rgb.shape[:2]
         norm = np.array([[p.x, p.y, p.z, p.visibility] for p in result.pose_landmarks.landmark], dtype=np.float32)
         world = np.array([[p.x, p.y, p.z] for p in result.pose_world_landmarks.landmark], dtype=np.float32)
         image_xy = norm[:, :2] * np.array([width, height], dtype=np.float32)
+        extra = {name: None if getattr(result, field, None) is None else _points(getattr(result, field), width, height)
+                 for name, field in (("left_hand", "left_hand_landmarks"), ("right_hand", "right_hand_landmarks"),
+                                     ("face", "face_landmarks"))}
         return PoseLandmarks(
             image_xy=image_xy,
             image_z=norm[:, 2] * width,
@@ -130,6 +173,7 @@ class MediaPipePoseDetector:
             presence=in_image(image_xy, width, height),
             width=width,
             height=height,
+            **extra,
         )
 
     def close(self) -> None:

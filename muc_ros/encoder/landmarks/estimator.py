@@ -1,4 +1,5 @@
-"""Everything after the detector: landmarks -> fitted SMPL-X body -> ViewEstimate, batched over views.
+"""Everything after the detector: landmarks -> fitted SMPL-X body, hands and face -> ViewEstimate,
+batched over views. An estimated face also sets the head joint's rotation (head_from_face).
 
 Shared by the image backend (LandmarkEncoder) and the simulator's landmark view model, so the
 fusion checkpoint for this backend is trained on exactly the estimates the backend publishes.
@@ -16,18 +17,25 @@ from muc_ros import __version__
 from muc_ros.encoder.landmarks.camera import assumed_camera, box_of
 from muc_ros.encoder.landmarks.detector import PoseLandmarks
 from muc_ros.encoder.landmarks.fitting import FitResult, FitState, FitTarget, PoseFitter
+from muc_ros.encoder.landmarks.parts import PartFitter, ViewParts
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
 from muc_ros.encoder.landmarks.tokens import HAND_LANDMARKS, TokenPacker, ViewFit
-from muc_ros.encoder.landmarks.topology import FACE_LANDMARKS, LANDMARK_FIT_WEIGHT, joint_evidence_matrix
+from muc_ros.encoder.landmarks.topology import (
+    FACE_LANDMARKS, LANDMARK_FIT_WEIGHT, body_pose_limits, joint_evidence_matrix,
+)
+from muc_ros.fusion.rotations import matrix_to_axis_angle
 from muc_ros.sim.cameras import Camera
 from muc_ros.sim.views import virtual_camera
 from muc_ros.types import SmplxParams, ViewEstimate
 
 ENCODER_NAME = "landmarks"
-ENCODER_VERSION = f"blazepose-full+lm-fit-1/{__version__}"
+ENCODER_VERSION = f"holistic+lm-fit-2/{__version__}"
 BODY_BOX_MARGIN = 1.2
-FACE_BOX_MARGIN = 1.5
-HAND_BOX_MARGIN = 2.0
+FACE_BOX_MARGIN = 1.5  # around the pose's face landmarks
+HAND_BOX_MARGIN = 2.0  # around the pose's wrist and knuckles
+PART_BOX_MARGIN = 1.3  # around a found hand's 21 landmarks / the face mesh's 51 SMPL-X points
+JAW_JOINT, FIRST_LEFT_FINGER, FIRST_RIGHT_FINGER = 22, 25, 40
+NECK, HEAD = 12, 15
 MIN_PLACEMENT_WEIGHT = 0.05  # a landmark counts towards placing the body from this fit weight x visibility
 
 
@@ -42,13 +50,14 @@ class ViewInput:
 
 
 class LandmarkEstimator:
-    """Fits the body to each view's landmarks and builds its ViewEstimate.
+    """Fits the body, hands and face to each view's landmarks and builds its ViewEstimate.
 
-    body_model: a muc_ros.body BodyModel (the fit uses its rest skeleton, betas 0).
+    body_model: a muc_ros.body BodyModel (the fits use its rest pose, betas 0).
     intrinsics: {camera_id: (fx, fy, cx, cy)} pixels for cameras whose intrinsics are known; any
     other camera gets square pixels, the principal point at the centre and `hfov_deg` across the width.
     warm_start: start each camera's fit from its previous solution when that is at most
-    max_warm_gap_ns older and fitted well (RMS residual below max_warm_residual_m).
+    max_warm_gap_ns older and fitted well (body: RMS residual below max_warm_residual_m; hands
+    and face: accepted, see parts.py).
     """
 
     def __init__(self, body_model, intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,
@@ -64,9 +73,12 @@ class LandmarkEstimator:
         self.max_warm_gap_ns = max_warm_gap_ns
         self.max_warm_residual_m = max_warm_residual_m
         self._previous: Dict[str, Tuple[int, FitState]] = {}
+        self.parts = PartFitter(body_model, warm_start=warm_start, max_warm_gap_ns=max_warm_gap_ns)
         self._evidence = joint_evidence_matrix()
         self._tokens = TokenPacker()
         self._root_rest = self.skeleton.rest_joints[0].numpy().astype(np.float64)
+        lo, hi = body_pose_limits()
+        self._head_limits = (lo[3 * (HEAD - 1):3 * HEAD], hi[3 * (HEAD - 1):3 * HEAD])
 
     def camera_for(self, camera_id: str, width: int, height: int) -> Camera:
         """The pinhole camera assumed for an image of this size."""
@@ -76,8 +88,9 @@ class LandmarkEstimator:
         return Camera(camera_id, int(width), int(height), fx, fy, cx, cy, np.eye(4))
 
     def reset(self) -> None:
-        """Forget every camera's previous solution."""
+        """Forget every camera's previous solutions."""
         self._previous.clear()
+        self.parts.reset()
 
     # ------------------------------------------------------------------ fit
     def _warm_state(self, view: ViewInput) -> Optional[FitState]:
@@ -121,10 +134,20 @@ class LandmarkEstimator:
                     self._previous.pop(views[i].camera_id, None)
         return out
 
+    def head_from_face(self, result: FitResult, index: int, face_rotation: np.ndarray) -> np.ndarray:
+        """(3,) head joint axis-angle (radians, local, clipped to its limits) that turns the fitted
+        body's head like the face mesh: the face's rotation (3, 3) from the body model frame to the
+        camera axes, relative to the fitted neck. The pose landmarks' 11 face points pin the head
+        down far less well (simulated views: 15 degrees mean error vs 3 from the face mesh)."""
+        _, _, rotations = self.skeleton.forward_kinematics(result.state.local_rotations[index:index + 1])
+        local = rotations[0, NECK].T @ torch.as_tensor(face_rotation, dtype=torch.float32)
+        return np.clip(matrix_to_axis_angle(local[None])[0].numpy(), *self._head_limits).astype(np.float32)
+
     # ------------------------------------------------------------------ message
-    def build(self, view: ViewInput, result: FitResult, index: int, warm: bool) -> Optional[ViewEstimate]:
-        """The ViewEstimate of fitted view `index`, or None when too few landmarks lie in the image
-        to place the body."""
+    def build(self, view: ViewInput, result: FitResult, index: int, warm: bool, parts: ViewParts
+              ) -> Optional[ViewEstimate]:
+        """The ViewEstimate of fitted view `index` with its hands and face, or None when too few
+        landmarks lie in the image to place the body."""
         lm = view.landmarks
         if int((LANDMARK_FIT_WEIGHT * lm.visibility * lm.presence >= MIN_PLACEMENT_WEIGHT).sum()) < 3:
             return None
@@ -133,22 +156,34 @@ class LandmarkEstimator:
         root_camera = self._root_rest + transl
         seen = lm.presence * (lm.visibility > 0.3)
         body_box = box_of(lm.image_xy, lm.presence, lm.width, lm.height, BODY_BOX_MARGIN)
-        face_box = box_of(lm.image_xy[FACE_LANDMARKS], seen[FACE_LANDMARKS], lm.width, lm.height, FACE_BOX_MARGIN,
-                          square=True)
-        hand_boxes = np.stack([box_of(lm.image_xy[ids], seen[ids], lm.width, lm.height, HAND_BOX_MARGIN, square=True)
-                               for ids in HAND_LANDMARKS.values()])
+        face_box = self._part_box(parts.face, lm) if parts.face.found else box_of(
+            lm.image_xy[FACE_LANDMARKS], seen[FACE_LANDMARKS], lm.width, lm.height, FACE_BOX_MARGIN, square=True)
+        hand_boxes = np.stack([self._part_box(parts.hand(side), lm) if parts.hand(side).found else box_of(
+            lm.image_xy[ids], seen[ids], lm.width, lm.height, HAND_BOX_MARGIN, square=True)
+            for side, ids in HAND_LANDMARKS.items()])
         fit = ViewFit(joints=result.joints[index].numpy(), model_landmarks=result.model_landmarks[index].numpy(),
                       residual_m=result.residual_m[index].numpy(),
                       scale=float(result.scale[index]), root_camera=root_camera, focal_px=cam.fx,
-                      body_box=body_box, hand_boxes=hand_boxes, warm=warm)
+                      body_box=body_box, hand_boxes=hand_boxes, warm=warm, parts=parts)
         task, hand = self._tokens.pack(lm, fit)
+        body_pose = result.body_pose[index].numpy().copy()
+        if parts.face.estimated:
+            body_pose[3 * (HEAD - 1):3 * HEAD] = self.head_from_face(result, index, parts.face.rotation)
         params = SmplxParams(
             global_orient=result.global_orient[index].numpy(),
-            body_pose=result.body_pose[index].numpy(),
+            body_pose=body_pose,
+            left_hand_pose=parts.left_hand.pose,
+            right_hand_pose=parts.right_hand.pose,
+            jaw_pose=parts.face.pose,
             betas=np.zeros(self.num_betas, np.float32),
-            expression=np.zeros(self.num_expression, np.float32),
+            expression=parts.face.expression,
             transl=transl,
         )
+        confidence = (self._evidence @ (lm.visibility * lm.presence)).astype(np.float32)
+        confidence[JAW_JOINT] = parts.face.confidence
+        confidence[HEAD] = max(float(confidence[HEAD]), parts.face.confidence)
+        confidence[FIRST_LEFT_FINGER:FIRST_LEFT_FINGER + 15] = parts.left_hand.confidence
+        confidence[FIRST_RIGHT_FINGER:FIRST_RIGHT_FINGER + 15] = parts.right_hand.confidence
         return ViewEstimate(
             stamp_ns=int(view.stamp_ns),
             camera_id=view.camera_id,
@@ -163,15 +198,20 @@ class LandmarkEstimator:
             face_box=face_box,
             image_width=lm.width,
             image_height=lm.height,
-            joint_confidence=(self._evidence @ (lm.visibility * lm.presence)).astype(np.float32),
+            joint_confidence=confidence,
             encoder_name=ENCODER_NAME,
             encoder_version=ENCODER_VERSION,
         )
+
+    @staticmethod
+    def _part_box(part, lm: PoseLandmarks) -> np.ndarray:
+        return box_of(part.points, np.ones(len(part.points)), lm.width, lm.height, PART_BOX_MARGIN, square=True)
 
     def estimate(self, views: Sequence[ViewInput]) -> List[Optional[ViewEstimate]]:
         """One ViewEstimate (or None, see build) per view, same order."""
         if not views:
             return []
         views = [ViewInput(v.stamp_ns, v.camera_id, v.frame_id, v.landmarks.validated()) for v in views]
-        return [self.build(v, *fitted) for v, fitted in zip(views, self.fit(views))]
+        parts = self.parts.fit([(v.camera_id, v.stamp_ns, v.landmarks) for v in views])
+        return [self.build(v, *fitted, p) for v, fitted, p in zip(views, self.fit(views), parts)]
 

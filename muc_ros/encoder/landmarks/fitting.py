@@ -18,9 +18,8 @@ MediaPipe's pixels are sharper than its metric depth, so the image term pins the
 view and the world term mostly decides depth. Each iteration linearises R_j exp(d_j) at d = 0,
 whose Jacobian is closed-form (dp_i/dd_j = -[p_i - o_j]x G_j for every joint j on landmark i's
 chain, o_j, G_j the joint's global position and rotation; the prior's is the inverse right
-Jacobian of SO(3)). All samples' normal equations are solved in one batched call; a step is kept
-only where it lowers the cost (per-sample damping). The iteration count is fixed, so the fit costs
-the same every frame and is deterministic for the same input.
+Jacobian of SO(3)). The batched Levenberg-Marquardt loop (solver.levenberg_marquardt) runs a fixed
+number of iterations, so the fit costs the same every frame and is deterministic for the same input.
 """
 
 from __future__ import annotations
@@ -31,6 +30,7 @@ from typing import List, Optional, Tuple
 import torch
 
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
+from muc_ros.encoder.landmarks.solver import block_diag, inverse_right_jacobian, levenberg_marquardt, skew, swing
 from muc_ros.encoder.landmarks.topology import (
     LANDMARK_FIT_WEIGHT,
     LANDMARK_NAMES,
@@ -111,35 +111,6 @@ class FitTarget:
     image_sqrt_w: torch.Tensor
 
 
-def _skew(v: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    x, y, z = v.unbind(-1)
-    zero = torch.zeros_like(x)
-    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(v.shape[:-1] + (3, 3))
-
-
-def _swing(current: torch.Tensor, wanted: torch.Tensor) -> torch.Tensor:
-    """(B, 3, 3) smallest rotations turning direction `current` (B, 3) onto `wanted` (B, 3)."""
-    a = current / current.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    b = wanted / wanted.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    cross = torch.cross(a, b, dim=-1)
-    angle = torch.atan2(cross.norm(dim=-1, keepdim=True), (a * b).sum(-1, keepdim=True))
-    axis = cross / cross.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    return axis_angle_to_matrix(axis * angle)
-
-
-def _inverse_right_jacobian(theta: torch.Tensor) -> torch.Tensor:
-    """(..., 3) axis-angle -> (..., 3, 3): d log(R exp(d)) / dd at d = 0."""
-    angle_sq = (theta * theta).sum(-1, keepdim=True)[..., None]
-    angle = angle_sq.clamp_min(1e-12).sqrt()
-    small = angle_sq < 1e-6
-    safe = torch.where(small, torch.ones_like(angle), angle)
-    coeff = torch.where(small, torch.full_like(angle, 1.0 / 12.0),
-                        1.0 / safe**2 - (1.0 + torch.cos(safe)) / (2.0 * safe * torch.sin(safe)))
-    k = _skew(theta)
-    return torch.eye(3) + 0.5 * k + coeff * (k @ k)
-
-
 class PoseFitter:
     """Batched Levenberg-Marquardt fit of a LandmarkSkeleton to world and image landmarks."""
 
@@ -201,9 +172,9 @@ class PoseFitter:
         for group in LIMB_INIT_GROUPS:
             posed, _, rotations = self.skeleton.forward_kinematics(local)
             for joint, start, end in group:
-                swing = _swing(posed[:, end] - posed[:, start], world[:, end] - world[:, start])
+                turn = swing(posed[:, end] - posed[:, start], world[:, end] - world[:, start])
                 parent = rotations[:, int(self.skeleton.parents[joint])]
-                local[:, joint] = parent.transpose(1, 2) @ swing @ parent @ local[:, joint]
+                local[:, joint] = parent.transpose(1, 2) @ turn @ parent @ local[:, joint]
         posed, _, _ = self.skeleton.forward_kinematics(local)
         offset = (dst_mean - (w * posed[:, TORSO_LANDMARKS]).sum(1, keepdim=True) / w.sum(1, keepdim=True))[:, 0]
         return FitState(local, offset, torch.zeros(batch), self._linear_translation(posed, target))
@@ -244,7 +215,7 @@ class PoseFitter:
         n_world, n_image = 3 * NUM_LANDMARKS, 2 * NUM_LANDMARKS
         jac = torch.zeros(batch, residuals.shape[1], NUM_UNKNOWNS)
         lever = points[:, :, None] - positions[:, None]  # (B, 33, 22, 3)
-        d_point = -(_skew(lever) @ rotations[:, None]) * self.skeleton.chain[None, :, :, None, None]  # (B,33,22,3,3)
+        d_point = -(skew(lever) @ rotations[:, None]) * self.skeleton.chain[None, :, :, None, None]  # (B,33,22,3,3)
         d_world = d_point * target.world_sqrt_w[:, :, None, None, None]
         jac[:, :n_world, :66] = d_world.permute(0, 1, 3, 2, 4).reshape(batch, n_world, -1)
         jac[:, :n_world, _OFFSET] = (target.world_sqrt_w[..., None, None] * torch.eye(3)).reshape(batch, n_world, 3)
@@ -258,22 +229,13 @@ class PoseFitter:
         rows = slice(n_world, n_world + n_image)
         jac[:, rows, :66] = d_image.permute(0, 1, 3, 2, 4).reshape(batch, n_image, -1)
         jac[:, rows, _TRANSL] = d_proj.reshape(batch, n_image, 3)
-        inv_jr = self._block_diag(_inverse_right_jacobian(theta.reshape(batch, 21, 3)))
+        inv_jr = block_diag(inverse_right_jacobian(theta.reshape(batch, 21, 3)))
         first = n_world + n_image
         jac[:, first:first + 63, 3:66] = self._prior[:, None] * inv_jr
         active = ((theta > self._hi) | (theta < self._lo)).to(theta.dtype)
         jac[:, first + 63:first + 126, 3:66] = active[..., None] * inv_jr
         jac[:, -1, _LOG_SCALE] = self._scale_weight
         return residuals, jac, (points, positions)
-
-    @staticmethod
-    def _block_diag(blocks: torch.Tensor) -> torch.Tensor:
-        """(B, n, 3, 3) -> (B, 3n, 3n) block-diagonal."""
-        batch, n = blocks.shape[:2]
-        out = torch.zeros(batch, n, 3, n, 3)
-        idx = torch.arange(n)
-        out[:, idx, :, idx, :] = blocks.permute(1, 0, 2, 3)
-        return out.reshape(batch, 3 * n, 3 * n)
 
     @staticmethod
     def _apply(state: FitState, step: torch.Tensor) -> FitState:
@@ -285,27 +247,12 @@ class PoseFitter:
         """Fit a batch; init: warm start (same batch) or None for a cold start."""
         state = self.initial_state(target) if init is None else init
         iterations = self.iterations if init is None else self.warm_iterations
-        damping = torch.full((target.world.shape[0], 1), self.initial_damping)
-        eye = torch.eye(NUM_UNKNOWNS)
-        residuals, jac, posed = self.evaluate(state, target, jacobian=True)
-        cost = (residuals * residuals).sum(1)
-        for _ in range(iterations):
-            jt = jac.transpose(1, 2)
-            hessian = jt @ jac
-            diag = torch.diagonal(hessian, dim1=1, dim2=2)
-            hessian = hessian + damping[..., None] * (torch.diag_embed(diag) + eye)
-            step = torch.linalg.solve(hessian, -(jt @ residuals[..., None]))[..., 0]
-            candidate = self._apply(state, step)
-            cand_res, cand_jac, cand_posed = self.evaluate(candidate, target, jacobian=True)
-            cand_cost = (cand_res * cand_res).sum(1)
-            better = cand_cost < cost
-            state = FitState(*(torch.where(better.reshape((-1,) + (1,) * (getattr(state, f).dim() - 1)),
-                                           getattr(candidate, f), getattr(state, f)) for f in _STATE_FIELDS))
-            residuals = torch.where(better[:, None], cand_res, residuals)
-            jac = torch.where(better[:, None, None], cand_jac, jac)
-            cost = torch.where(better, cand_cost, cost)
-            posed = tuple(torch.where(better[:, None, None], new, old) for new, old in zip(cand_posed, posed))
-            damping = torch.where(better[:, None], damping * 0.3, damping * 10.0).clamp(1e-7, 1e4)
+        final, _, posed = levenberg_marquardt(
+            [getattr(state, f) for f in _STATE_FIELDS],
+            lambda s: self.evaluate(FitState(*s), target, jacobian=True),
+            lambda s, step: [getattr(self._apply(FitState(*s), step), f) for f in _STATE_FIELDS],
+            iterations, self.initial_damping)
+        state = FitState(*final)
         points, positions = posed
         scale = torch.exp(state.log_scale)
         residual_m = (points + state.offset[:, None] - scale[:, None, None] * target.world).norm(dim=-1)

@@ -12,14 +12,22 @@ Joint token of joint j, over the landmarks that pin down its rotation (topology.
     [8] mean MediaPipe image depth / body box size
     [9:12] the fitted joint, metres, relative to the fitted root, camera axes
     [12] the fitted joint's depth relative to the root / 0.5 m (nearer joints are seen better)
-    [13] min visibility  [14] 0
+    [13] min visibility  [14] 0, except the head's: 1 when its rotation comes from the face mesh
+    (the face was estimated; estimator.head_from_face)
 View token: [0] log(body box size / 450 px) [1:3] box centre / image size - 0.5 [3] mean visibility
     [4] mean presence [5] fit RMS residual, decimetres [6] log body scale [7] log(focal / box size)
     [8] root depth / 10 m [9] 1 if warm-started [10] fraction of landmarks outside the image.
-Face token: the joint-token features over the 11 face landmarks, [9] how far the nose is in front
-    of the ears (m, camera axes; > 0 = seen from the front).
-Hand token (left, right; also hand_tokens (2, 16)): the joint-token features over the wrist and
-    knuckle landmarks, [9] log(hand box size / 70 px), [14] 0 = hand pose not estimated.
+Face token: the joint-token features over the pose's 11 face landmarks, [9] how far the nose is in
+    front of the ears (m, camera axes; > 0 = seen from the front), and from the face mesh
+    (parts.py): [10] 1 if MediaPipe found it [11] jaw / expression fit RMS residual, cm on the
+    neutral face [12] fraction of its 51 fitted points inside the image [14] 1 if jaw and
+    expression were estimated (fitted and accepted), 0 = neutral.
+Hand token (left, right; also hand_tokens (2, 16)): the joint-token features over the pose's wrist
+    and knuckle landmarks, [9] log(hand box size / 70 px), and from the hand landmarks: [10] 1 if
+    MediaPipe found the hand [11] hand fit RMS bone-direction residual, radians [12] fraction of
+    its 21 landmarks inside the image [14] 1 if the hand pose was estimated, 0 = neutral.
+A part MediaPipe did not find has [10], [11], [12] and [14] = 0, as every part had before hands and
+face were fitted.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ from typing import Dict, Tuple
 import numpy as np
 
 from muc_ros.encoder.landmarks.detector import PoseLandmarks
+from muc_ros.encoder.landmarks.parts import PartEstimate, ViewParts
 from muc_ros.encoder.landmarks.topology import FACE_LANDMARKS, LANDMARK_NAMES, NUM_FIT_JOINTS, joint_evidence_matrix
 
 TOKEN_DIM = 16
@@ -40,6 +49,7 @@ HAND_LANDMARKS = {side: np.array([LANDMARK_NAMES.index(f"{side}_{n}") for n in (
                   for side in ("left", "right")}
 _EARS = [LANDMARK_NAMES.index("left_ear"), LANDMARK_NAMES.index("right_ear")]
 _NOSE = LANDMARK_NAMES.index("nose")
+HEAD_JOINT = 15
 
 
 def token_shapes() -> Dict[str, Tuple[int, int]]:
@@ -53,7 +63,8 @@ class ViewFit:
     joints: (22, 3) metres, fitted root + body joints, camera axes (any origin);
     model_landmarks: (33, 3) metres, fitted landmarks, same frame; residual_m: (33,) metres;
     scale: observed / body size; root_camera: (3,) root joint in the camera frame, metres;
-    focal_px; body_box, hand_boxes (2, 4): pixels xyxy; warm: warm-started.
+    focal_px; body_box, hand_boxes (2, 4): pixels xyxy; warm: warm-started; parts: the hands and
+    face (parts.py).
     """
 
     joints: np.ndarray
@@ -65,6 +76,15 @@ class ViewFit:
     body_box: np.ndarray
     hand_boxes: np.ndarray
     warm: bool
+    parts: ViewParts
+
+
+def _part_features(token: np.ndarray, part: PartEstimate, residual_unit: float) -> None:
+    """Write a hand's or the face's fields [10], [11], [12], [14] (module docstring) into `token` (16,)."""
+    token[10] = float(part.found)
+    token[11] = part.residual / residual_unit
+    token[12] = part.inside
+    token[14] = float(part.estimated)
 
 
 class TokenPacker:
@@ -106,6 +126,7 @@ class TokenPacker:
         rel = fit.joints - fit.joints[0]
         joints[:, 9:12] = rel
         joints[:, 12] = rel[:, 2] / 0.5
+        joints[HEAD_JOINT, 14] = float(fit.parts.face.estimated)
 
         view = np.zeros(TOKEN_DIM, np.float32)
         view[0] = np.log(box_size / 450.0)
@@ -123,7 +144,10 @@ class TokenPacker:
         face = evidence[NUM_FIT_JOINTS]
         face[9] = fit.model_landmarks[_EARS, 2].mean() - fit.model_landmarks[_NOSE, 2]
         hands = evidence[NUM_FIT_JOINTS + 1:]
+        _part_features(face, fit.parts.face, 0.01)
         hands[:, 9] = np.log(np.maximum(fit.hand_boxes[:, 2] - fit.hand_boxes[:, 0], 1.0) / 70.0)
+        for row, part in enumerate((fit.parts.left_hand, fit.parts.right_hand)):
+            _part_features(hands[row], part, 1.0)
 
         task = np.zeros((NUM_TASK_TOKENS, TOKEN_DIM), np.float32)
         task[[SHAPE_TOKEN, CAMERA_TOKEN]] = view

@@ -3,8 +3,9 @@
 Each landmark is matched to one point of the SMPL-X joint set (smplx-library order, 127 joints:
 55 skinned joints, then vertex-picked points and the 51 face landmarks) and, for the fit, to the
 skinned joint it moves with (its *anchor*): skinned joints anchor to themselves; finger knuckles
-with the wrist (the fit keeps the hands flat); face points with the head; heel with the ankle;
-big toe with the foot. "left"/"right" are the person's own sides in both topologies.
+with the wrist (the body fit keeps the hands flat; hands.py fits the fingers); face points with
+the head; heel with the ankle; big toe with the foot. "left"/"right" are the person's own sides
+in both topologies.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ LEFT_SHOULDER, RIGHT_SHOULDER = LANDMARK_NAMES.index("left_shoulder"), LANDMARK_
 FACE_LANDMARKS = np.arange(LANDMARK_NAMES.index("mouth_right") + 1)
 TORSO_LANDMARKS = np.array([LEFT_SHOULDER, RIGHT_SHOULDER, LEFT_HIP, RIGHT_HIP], dtype=np.int64)
 
-NUM_FIT_JOINTS = 22  # root + 21 body joints: what the fit moves (hands, jaw and eyes stay neutral)
+NUM_FIT_JOINTS = 22  # root + 21 body joints: what the body fit moves (hands.py and face.py fit fingers and jaw)
 
 # Soft limits (radians) on the axis-angle components of the 21 body joints, SMPL-X rest frame
 # (x: person's left, y: up, z: forward). Knees flex about +x, elbows about -y (left) / +y (right);
@@ -128,7 +129,8 @@ _JOINT_EVIDENCE: Dict[int, Tuple[str, ...]] = {
 def joint_evidence_matrix() -> np.ndarray:
     """(55, 33) float32: row j averages the landmarks that pin down SMPL-X joint j's rotation.
 
-    Rows of joints the landmark fit does not estimate (jaw, eyes, fingers) are zero.
+    Rows of joints the pose landmarks do not pin down (jaw, eyes, fingers) are zero: the estimator
+    gives the jaw and fingers the confidence of their face and hand fits (parts.py).
     """
     out = np.zeros((55, NUM_LANDMARKS), dtype=np.float32)
     for joint, names in _JOINT_EVIDENCE.items():
