@@ -8,7 +8,8 @@ THREADS_HELP = ("torch threads (default: %(default)s; on a 2-core machine 1 is f
                 "when anything else runs, because each parallel op waits for its slowest thread)")
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
     try:
         value = int(text)
     except ValueError:
@@ -20,7 +21,7 @@ def _positive_int(text: str) -> int:
 
 def add_threads_option(parser: argparse.ArgumentParser, default: int = 1) -> None:
     """--threads N (torch intra-op threads), validated; apply it with set_threads(args)."""
-    parser.add_argument("--threads", type=_positive_int, default=default, metavar="N", help=THREADS_HELP)
+    parser.add_argument("--threads", type=positive_int, default=default, metavar="N", help=THREADS_HELP)
 
 
 def set_threads(args: argparse.Namespace) -> None:

@@ -139,8 +139,8 @@ def test_source_and_installed_definitions_agree():
         assert source.hash_rihs01(name) == muc_typestore().hash_rihs01(name), name
 
 
-def _write_sample(path, n: int = 20, background: bool = False) -> None:
-    with BagWriter(path, background=background) as w:
+def _write_sample(path, n: int = 20) -> None:
+    with BagWriter(path) as w:
         w.add_topic(VIEW_TOPIC, "muc_msgs/msg/ViewEstimate", qos=[make_qos(reliable=False, depth=5)])
         w.add_topic(GT_TOPIC, "muc_msgs/msg/BodyGroundTruth", qos=[make_qos(transient_local=True, depth=1)])
         for i in range(n):
@@ -149,10 +149,10 @@ def _write_sample(path, n: int = 20, background: bool = False) -> None:
             w.write_msg(GT_TOPIC, view.stamp_ns, C.ground_truth_to_msg(_ground_truth(i)))
 
 
-@pytest.mark.parametrize("name, background", [("bag", False), ("bag.mcap", False), ("bag.mcap", True)])
-def test_written_bag_reads_back(tmp_path, name, background):
+@pytest.mark.parametrize("name", ["bag", "bag.mcap"])
+def test_written_bag_reads_back(tmp_path, name):
     path = tmp_path / name
-    _write_sample(path, background=background)
+    _write_sample(path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [name], "temporary files left beside the output"
     with BagReader(path) as r:
         assert [(t.name, t.msgtype, t.count) for t in r.topics] == [
@@ -223,27 +223,13 @@ def test_writer_failure_leaves_nothing_behind(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_background_write_error_surfaces_and_leaves_nothing_behind(tmp_path, monkeypatch):
-    path = tmp_path / "out.mcap"
-
-    def disk_full(*args, **kwargs):
-        raise OSError(28, "No space left on device")
-
-    with pytest.raises(BagError, match="out.mcap: writing failed: .*No space left on device"):
-        with BagWriter(path, background=True) as w:
-            w.add_topic(VIEW_TOPIC, "muc_msgs/msg/ViewEstimate")
-            monkeypatch.setattr(w._mcap, "add_message", disk_full)
-            w.write_msg(VIEW_TOPIC, 1, C.view_to_msg(_view(0)))
-    assert list(tmp_path.iterdir()) == []
-
-
 def test_background_calls_keep_order_and_raise_the_first_error():
     from muc_ros.bag.background import BackgroundCalls
 
     seen = []
-    calls = BackgroundCalls(seen.append, max_pending=2)
+    calls = BackgroundCalls(max_pending=2)
     for i in range(100):
-        calls.submit(i)
+        calls.submit(seen.append, i)
     calls.close()
     assert seen == list(range(100))
 
@@ -253,14 +239,14 @@ def test_background_calls_keep_order_and_raise_the_first_error():
         seen.append(i)
 
     seen.clear()
-    calls = BackgroundCalls(fail_on_three)
+    calls = BackgroundCalls()
     for i in range(6):
-        calls.submit(i)
+        calls.submit(fail_on_three, i)
     with pytest.raises(ValueError, match="bad 3"):
         calls.close()
     assert seen == [0, 1, 2]  # nothing after the failing call
     with pytest.raises(ValueError, match="max_pending"):
-        BackgroundCalls(seen.append, max_pending=0)
+        BackgroundCalls(max_pending=0)
 
 
 def test_writer_refuses_existing_output_and_unknown_types(tmp_path):

@@ -220,6 +220,21 @@ def test_bags_replay_cannot_use(tmp_path, pipeline):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["empty.mcap", "nocam.mcap"]
 
 
+def test_a_failed_write_stops_replay_and_leaves_no_output(tmp_path, views_bag, pipeline, monkeypatch):
+    """Writes run on the replay's writer thread; their error still ends the replay, with nothing left."""
+    real_write = BagWriter.write
+
+    def disk_full_at_markers(self, topic, log_time_ns, data):
+        if topic == "/markers":
+            raise BagError(f"{self.path}: writing failed: OSError: [Errno 28] No space left on device")
+        real_write(self, topic, log_time_ns, data)
+
+    monkeypatch.setattr(BagWriter, "write", disk_full_at_markers)
+    with pytest.raises(BagError, match="out.mcap: writing failed: .*No space left"):
+        replay_bag(views_bag, tmp_path / "out.mcap", pipeline=pipeline)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_params_file_and_unknown_parameter(tmp_path, views_bag, pipeline):
     (tmp_path / "p.yaml").write_text("/**:\n  ros__parameters:\n    slop: 0.001\n"
                                      "fusion_node:\n  ros__parameters:\n    smoothing:\n      enabled: true\n")

@@ -35,8 +35,8 @@ class Sink:
     def mesh(self, mesh):
         self.meshes.append(mesh)
 
-    def markers(self, cdr):
-        self.marker_bytes.append(cdr)
+    def markers(self, build):
+        self.marker_bytes.append(build())
 
 
 class BatchingFakePipeline(FakePipeline):
@@ -56,7 +56,7 @@ class BatchingFakePipeline(FakePipeline):
         return [self.fuse(*s) for s in sets]
 
 
-def make_core(pipeline=None, batch_size=1, emit_clock=None, **overrides):
+def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, **overrides):
     values = {spec.name: spec.default for spec in FUSION_PARAMS}
     values.update({"view_topics": TOPICS, "min_views": 2})
     values.update(overrides)
@@ -67,7 +67,7 @@ def make_core(pipeline=None, batch_size=1, emit_clock=None, **overrides):
     sink = Sink()
     core = FusionCore(settings, pipeline, sink, NodeStats("fusion_node"), lambda k, m: warnings.append((k, m)),
                       pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
-                      emit_clock=emit_clock)
+                      emit_clock=emit_clock, fusion_workers=fusion_workers)
     return core, sink, pipeline, warnings
 
 
@@ -223,21 +223,23 @@ def test_reject_counts_invalid_input_reason():
     assert "NaN" in warnings[-1][1]
 
 
-def test_batched_core_emits_what_the_live_core_emits_in_the_same_order():
+@pytest.mark.parametrize("workers", [1, 3])
+def test_batched_core_emits_what_the_live_core_emits_in_the_same_order(workers):
     outputs = {}
     for batch in (1, 8):
         clocks = []
         core, sink, pipe, _ = make_core(pipeline=BatchingFakePipeline(), batch_size=batch, emit_clock=clocks.append,
-                                        mesh_rate=15.0, marker_rate=10.0, **{"smoothing.enabled": True})
+                                        mesh_rate=15.0, marker_rate=10.0, fusion_workers=1 if batch == 1 else workers,
+                                        **{"smoothing.enabled": True})
         feed_frames(core, 60, skip=lambda k, c: c == 3 and k >= 30)  # 30 full sets, then 30 partial ones
-        if batch > 1:
+        if batch > 1 and workers == 1:
             assert len(sink.bodies) == 56 and pipe.batches == [8] * 7  # 4 sets still queued
-        core.flush()
+        core.close()
         core.flush()  # nothing left: a no-op
         _, output, _ = core.report(S + 60 * 33_333_333 + 2 * S)
         outputs[batch] = sink, clocks, {k: output.values[k] for k in ("sets_fused", "partial_sets")}
         if batch > 1:
-            assert pipe.batches == [8] * 7 + [4]
+            assert sorted(pipe.batches) == [4] + [8] * 7
     (live, live_clocks, live_counts), (batched, batched_clocks, batched_counts) = outputs[1], outputs[8]
     assert len(batched.bodies) == 60 and batched_counts == live_counts == {"sets_fused": "60", "partial_sets": "30"}
     assert batched_clocks == live_clocks  # each set's outputs at the clock its set was completed
@@ -267,3 +269,5 @@ def test_batching_needs_a_batching_pipeline():
         make_core(batch_size=4)
     with pytest.raises(ValueError, match="batch_size"):
         make_core(pipeline=BatchingFakePipeline(), batch_size=0)
+    with pytest.raises(ValueError, match="fusion_workers: got 2, expected 1, or more with batch_size > 1"):
+        make_core(pipeline=BatchingFakePipeline(), fusion_workers=2)

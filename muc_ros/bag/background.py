@@ -1,7 +1,8 @@
-"""Run one function's calls in order on a worker thread, so the caller can go on computing.
+"""Run calls in order on one worker thread, so the caller can go on computing.
 
-BagWriter uses it to hand MCAP records to a thread: zstd compression and CRCs run without the GIL,
-so on a multi-core machine they overlap with the fusion that produces the next messages.
+`muc-ros replay` writes its output bag through it: marker building, CDR serialisation, zstd
+compression and CRCs (numpy, zstd and zlib release the GIL) then overlap with the fusion of the
+next sets on the other core.
 """
 
 from __future__ import annotations
@@ -14,16 +15,15 @@ _STOP = object()
 
 
 class BackgroundCalls:
-    """fn(*args) for every submit(*args), in submission order, on one daemon thread.
+    """fn(*args) for every submit(fn, *args), in submission order, on one daemon thread.
 
     At most `max_pending` calls wait (submit blocks beyond that, bounding memory). The first
     exception stops further calls; submit and close raise it in the caller's thread.
     """
 
-    def __init__(self, fn: Callable[..., Any], max_pending: int = 64, name: str = "background-calls"):
+    def __init__(self, max_pending: int = 64, name: str = "background-calls"):
         if max_pending < 1:
             raise ValueError(f"max_pending: got {max_pending}, expected >= 1")
-        self._fn = fn
         self._queue: "queue.Queue[Any]" = queue.Queue(maxsize=max_pending)
         self._error: Optional[BaseException] = None
         self._thread = threading.Thread(target=self._drain, name=name, daemon=True)
@@ -31,12 +31,13 @@ class BackgroundCalls:
 
     def _drain(self) -> None:
         while True:
-            args = self._queue.get()
-            if args is _STOP:
+            call = self._queue.get()
+            if call is _STOP:
                 return
             if self._error is None:
+                fn, args = call
                 try:
-                    self._fn(*args)
+                    fn(*args)
                 except BaseException as exc:  # handed to the caller's thread by submit / close
                     self._error = exc
 
@@ -44,10 +45,10 @@ class BackgroundCalls:
         if self._error is not None:
             raise self._error
 
-    def submit(self, *args: Any) -> None:
+    def submit(self, fn: Callable[..., Any], *args: Any) -> None:
         """Queue fn(*args); raises the error of an earlier call, if any."""
         self._raise_error()
-        self._queue.put(args)
+        self._queue.put((fn, args))
 
     def close(self) -> None:
         """Wait for every queued call; raises the first error, if any."""

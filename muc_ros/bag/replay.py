@@ -13,6 +13,8 @@ mesh and the RViz markers, each written at the log time its synchronised set was
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -23,6 +25,7 @@ import numpy as np
 import yaml
 
 from muc_ros.bag import convert as C
+from muc_ros.bag.background import BackgroundCalls
 from muc_ros.bag.io import DEFAULT_QOS, BagError, BagReader, BagWriter, TopicSummary
 from muc_ros.ros.diagnostics import NodeStats
 from muc_ros.ros.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
@@ -40,8 +43,11 @@ MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 FUSED_TOPIC = "/fused_body"
 MESH_TOPIC = "/mesh"
 MARKERS_TOPIC = "/markers"
-#: synchronised sets fused per batch offline (~1 s of a 30 Hz rig)
-REPLAY_BATCH = 32
+#: synchronised sets fused per batch offline (~0.5 s of a 30 Hz rig): measured on 2 cores with 2 workers,
+#: 16 keeps both busy better than 32 (the last batch of a bag runs alone) and fuses as fast per set as 32
+REPLAY_BATCH = 16
+#: batches fused at once (FusionCore fusion_workers): one per core, two at most (measured on 2 cores)
+REPLAY_WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
 def load_params_file(path: Path | str, node_name: str = "fusion_node") -> Dict[str, Any]:
@@ -137,26 +143,45 @@ def _select_inputs(path: Path, topics: Sequence[TopicSummary], kind: str) -> Tup
     raise BagError(f"{path}: no camera topics: expected {wanted} messages, found {listed}")
 
 
+class _OutputQueue:
+    """The output bag's writes, run in call order on a worker thread (BackgroundCalls): serialising,
+    building the markers, compressing and checksumming overlap with the fusion of the next sets."""
+
+    def __init__(self, writer: BagWriter):
+        self.writer = writer
+        self.calls = BackgroundCalls(max_pending=256, name=f"replay-writer {writer.path.name}")
+
+    def write(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        self.calls.submit(self.writer.write, topic, log_time_ns, bytes(data))  # a copy: the reader's buffer moves on
+
+    def write_converted(self, topic: str, log_time_ns: int, to_msg: Callable[[Any], Any], value: Any) -> None:
+        """BagWriter.write_msg(to_msg(value)): value (a muc_ros.types object) converted on the worker too."""
+        self.calls.submit(lambda: self.writer.write_msg(topic, log_time_ns, to_msg(value)))
+
+    def write_built(self, topic: str, log_time_ns: int, build: Callable[[], bytes]) -> None:
+        self.calls.submit(lambda: self.writer.write(topic, log_time_ns, build()))
+
+
 class _BagSink:
     """FusionCore's outputs written into the output bag at now_ns: the bag time at which their set
     was completed (FusionCore's emit_clock sets it)."""
 
-    def __init__(self, writer: BagWriter, result: ReplayResult):
-        self.writer, self.result = writer, result
+    def __init__(self, out: _OutputQueue, result: ReplayResult):
+        self.out, self.result = out, result
         self.now_ns = 0
 
     def at(self, now_ns: int) -> None:
         self.now_ns = now_ns
 
     def fused_body(self, body: FusedBody) -> None:
-        self.writer.write_msg(FUSED_TOPIC, self.now_ns, C.fused_to_msg(body))
+        self.out.write_converted(FUSED_TOPIC, self.now_ns, C.fused_to_msg, body)
         self.result.bodies.append(body)
 
     def mesh(self, mesh: BodyMesh) -> None:
-        self.writer.write_msg(MESH_TOPIC, self.now_ns, C.mesh_to_msg(mesh))
+        self.out.write_converted(MESH_TOPIC, self.now_ns, C.mesh_to_msg, mesh)
 
-    def markers(self, cdr: bytes) -> None:
-        self.writer.write(MARKERS_TOPIC, self.now_ns, cdr)
+    def markers(self, build: Callable[[], bytes]) -> None:
+        self.out.write_built(MARKERS_TOPIC, self.now_ns, build)
 
 
 class _ImageEncoder:
@@ -197,7 +222,7 @@ class _ImageEncoder:
 def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[str, Any]] = None,
                pipeline=None, inputs: str = "auto", encoder: str = "simulated", encoder_seed: int = 0,
                overwrite: bool = False, progress: Optional[Callable[[int, int], None]] = None,
-               batch_size: int = REPLAY_BATCH) -> ReplayResult:
+               batch_size: int = REPLAY_BATCH, workers: int = REPLAY_WORKERS) -> ReplayResult:
     """Run the fusion node's pipeline over the bag at `in_path`; write `out_path` (directory or .mcap).
 
     params: fusion node parameters (muc_ros.ros.params.FUSION_PARAMS names) over their defaults.
@@ -206,7 +231,8 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
     inputs: 'views' (fuse the ViewEstimate topics), 'images' (run the encoder on the Image topics
     first) or 'auto' (views when the bag has them). encoder, encoder_seed: backend for images. progress(n, total) gets the number of
     messages handled since its last call and the number the replay reads in all. batch_size: synchronised sets fused
-    together (1 = one at a time, as the live node). Raises BagError for bags that cannot be used (nothing is left at
+    together (1 = one at a time, as the live node). workers: batches fused at once on threads of their own
+    (FusionCore fusion_workers; 1 with batch_size 1). Raises BagError for bags that cannot be used (nothing is left at
     out_path then) and ParameterError for bad parameters.
     """
     in_path, out_path = Path(in_path), Path(out_path)
@@ -241,7 +267,7 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             infos.setdefault(_namespace(message.topic), reader.deserialize(message))
         started = time.perf_counter()
         copied = (settings.view_topics if inputs == "views" else input_topics) + info_topics + gt_topics
-        with BagWriter(out_path, overwrite=overwrite, background=True) as writer:
+        with BagWriter(out_path, overwrite=overwrite) as writer:
             for name in copied:
                 writer.add_topic(name, by_name[name].msgtype, qos=by_name[name].qos or (DEFAULT_QOS,))
             if inputs == "images":
@@ -250,19 +276,26 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             writer.add_topic(FUSED_TOPIC, FUSED_TYPE)
             writer.add_topic(MESH_TOPIC, MESH_TYPE)
             writer.add_topic(MARKERS_TOPIC, MARKERS_TYPE)
-            sink = _BagSink(writer, result)
-            core = FusionCore(settings, pipeline, sink, result.stats, warn=lambda key, message: None,
-                              pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
-                              emit_clock=sink.at)
-            encoder_ = _ImageEncoder(encoder, encoder_seed, result.ground_truth, infos) if inputs == "images" else None
-            _run(reader, writer, core, encoder_, dict(zip(input_topics, view_topics)), copied, progress)
+            out = _OutputQueue(writer)
+            try:
+                sink = _BagSink(out, result)
+                core = FusionCore(settings, pipeline, sink, result.stats, warn=lambda key, message: None,
+                                  pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
+                                  emit_clock=sink.at, fusion_workers=workers if batch_size > 1 else 1)
+                encoder_ = _ImageEncoder(encoder, encoder_seed, result.ground_truth, infos) if inputs == "images" else None
+                _run(reader, out, core, encoder_, dict(zip(input_topics, view_topics)), copied, progress)
+            except BaseException:
+                with contextlib.suppress(Exception):  # the first error is the one to report
+                    out.calls.close()
+                raise
+            out.calls.close()  # every write done (or its error raised) before the bag is finished
         result.wall_s = time.perf_counter() - started
         result.bag_s = reader.duration_ns / 1e9
         result.dropped = Counter(result.stats.drops) + Counter({f"sync_{k}": v for k, v in core.sync.drops.items()})
     return result
 
 
-def _on_input(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: Optional[_ImageEncoder], topic: str,
+def _on_input(reader: BagReader, writer: _OutputQueue, core: FusionCore, encoder: Optional[_ImageEncoder], topic: str,
               message) -> None:
     """One view (or image, through the encoder) into the core; InvalidInput for what cannot be used."""
     try:
@@ -276,11 +309,11 @@ def _on_input(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: O
         if view is None:
             core.stats.drop("no_person")
             return
-        writer.write_msg(topic, message.log_time_ns, C.view_to_msg(view))
+        writer.write_converted(topic, message.log_time_ns, C.view_to_msg, view)
     core.on_view(topic, view, message.log_time_ns)
 
 
-def _run(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: Optional[_ImageEncoder],
+def _run(reader: BagReader, writer: _OutputQueue, core: FusionCore, encoder: Optional[_ImageEncoder],
          view_topic_of: Dict[str, str], copied: List[str], progress: Optional[Callable[[int, int], None]]) -> None:
     total = sum(t.count for t in reader.topics if t.name in copied)
     handled = 0
@@ -299,6 +332,6 @@ def _run(reader: BagReader, writer: BagWriter, core: FusionCore, encoder: Option
         if progress is not None and handled % 64 == 0:
             progress(64, total)
     core.tick(now_ns + core.settings.max_wait_ns)  # the last sets, partial ones included, then the last batch
-    core.flush()
+    core.close()
     if progress is not None:
         progress(handled % 64, total)

@@ -7,7 +7,7 @@ import sys
 from typing import Any, Dict, List
 
 from muc_ros.bag.io import BagError
-from muc_ros.cli_options import add_threads_option, set_threads
+from muc_ros.cli_options import add_threads_option, positive_int, set_threads
 
 
 def _parameter(text: str) -> tuple:
@@ -45,7 +45,7 @@ def summary_lines(result) -> List[str]:
 def run_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from muc_ros.bag.replay import replay_bag
+    from muc_ros.bag.replay import REPLAY_WORKERS, replay_bag
     from muc_ros.ros.params import ParameterError
 
     set_threads(args)
@@ -57,7 +57,8 @@ def run_replay(args: argparse.Namespace) -> int:
                 bar.update(n)
 
             result = replay_bag(args.bag, args.out, params=params, inputs=args.inputs, encoder=args.encoder,
-                                encoder_seed=args.encoder_seed, overwrite=args.force, progress=progress)
+                                encoder_seed=args.encoder_seed, overwrite=args.force, progress=progress,
+                                workers=args.workers or REPLAY_WORKERS)
     except (BagError, ParameterError, ValueError) as exc:
         print(f"muc-ros replay: {exc}; no output written", file=sys.stderr)
         return 1
@@ -91,6 +92,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--encoder-seed", type=int, default=0,
                    help="seed of the simulated encoder (use the bag's --seed to reproduce `muc-ros sim`)")
     add_threads_option(p)
+    p.add_argument("--workers", type=positive_int, metavar="N",
+                   help="batches of sets fused at once, each on a thread of its own with --threads torch threads "
+                        "(default: one per core, at most 2; on 2 cores 1.6x the speed of one)")
     p.add_argument("--force", action="store_true", help="replace the output if it exists")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_replay)

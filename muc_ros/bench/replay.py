@@ -2,7 +2,8 @@
 
 The baseline is real time (the bag's duration): ratio = bag seconds / wall seconds is the
 multiple of real time (target >= 5x). Replay fuses the synchronised sets in batches
-(muc_ros.bag.replay.REPLAY_BATCH); measured alongside: replay with mesh and markers off
+(muc_ros.bag.replay.REPLAY_BATCH) on REPLAY_WORKERS threads, writing the output bag on another;
+measured alongside: the same with one fusion worker, replay with mesh and markers off
 (mesh_rate = marker_rate = 0), replay one set at a time as the live node fuses (batch_size 1),
 and, on the same synchronised sets without bag, synchroniser or outputs, the fusion pipeline alone
 batched (FusionPipeline.fuse_many) and one set at a time (fuse), which bound what replay can reach.
@@ -46,7 +47,7 @@ def run(quick: bool) -> List[BenchRow]:
 def _rows(quick: bool, threads: int) -> List[BenchRow]:
     from muc_ros.bag import convert as C
     from muc_ros.bag.io import BagReader
-    from muc_ros.bag.replay import REPLAY_BATCH, replay_bag
+    from muc_ros.bag.replay import REPLAY_BATCH, REPLAY_WORKERS, replay_bag
     from muc_ros.bag.sim_bag import write_sim_bag
     from muc_ros.body import load_body_model
 
@@ -59,18 +60,20 @@ def _rows(quick: bool, threads: int) -> List[BenchRow]:
         bag = Path(tmp) / "views.mcap"
         write_sim_bag(bag, num_cameras=CAMERAS, seconds=seconds, fps=FPS, seed=0, images=False, body_model=body_model)
         replay_bag(bag, Path(tmp) / "warmup.mcap", pipeline=pipeline, params=dict(FUSED_ONLY))
-        for case, params, batch in (
-                (f"replay, default outputs (body, mesh 15 Hz, markers 10 Hz), batches of {REPLAY_BATCH}", {},
-                 REPLAY_BATCH),
-                (f"replay, fused_body only (mesh_rate = marker_rate = 0), batches of {REPLAY_BATCH}", FUSED_ONLY,
-                 REPLAY_BATCH),
-                ("replay, fused_body only, one set at a time (batch_size 1, as the live node)", FUSED_ONLY, 1)):
+        default = f"mesh 15 Hz, markers 10 Hz, batches of {REPLAY_BATCH}"
+        for case, params, batch, workers in (
+                (f"replay, default outputs (body, {default}), {REPLAY_WORKERS} fusion workers", {}, REPLAY_BATCH,
+                 REPLAY_WORKERS),
+                (f"replay, default outputs (body, {default}), 1 fusion worker", {}, REPLAY_BATCH, 1),
+                (f"replay, fused_body only (mesh_rate = marker_rate = 0), {REPLAY_WORKERS} fusion workers", FUSED_ONLY,
+                 REPLAY_BATCH, REPLAY_WORKERS),
+                ("replay, fused_body only, one set at a time (batch_size 1, as the live node)", FUSED_ONLY, 1, 1)):
             t0 = time.perf_counter()
             result = replay_bag(bag, Path(tmp) / f"out{len(rows)}.mcap", pipeline=pipeline, params=dict(params),
-                                batch_size=batch)
+                                batch_size=batch, workers=workers)
             wall = time.perf_counter() - t0
             rows.append(BenchRow("replay", case, wall, "s", baseline=result.bag_s, baseline_name="real time",
-                                 target=TARGET, note=f"{note}; {result.fused} sets"))
+                                 target=TARGET, note=f"{note}; {result.fused} sets; whole replay_bag call"))
         with BagReader(bag) as reader:
             sets = defaultdict(list)
             for m in reader.messages([f"/cam{i}/view_estimate" for i in range(CAMERAS)]):

@@ -7,10 +7,13 @@ everything else lives here so it is tested without DDS, with a fake pipeline if 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import zlib
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Optional, Protocol, Sequence, Tuple
+from typing import Any, Callable, Deque, Dict, List, Optional, Protocol, Sequence, Tuple
 
 import numpy as np
 
@@ -34,7 +37,8 @@ class FusionSink(Protocol):
 
     def mesh(self, mesh: BodyMesh) -> None: ...
 
-    def markers(self, cdr: bytes) -> None: ...
+    def markers(self, build: Callable[[], bytes]) -> None:
+        """build() -> the MarkerArray as CDR bytes; called where the sink likes (replay: its writer thread)."""
 
 
 @dataclass
@@ -108,6 +112,9 @@ class FusionCore:
     checked when the synchroniser completes it (pipeline.prepare, drops counted then) and fused
     batch_size sets at a time (pipeline.fuse_prepared); smoothing, rate limits and outputs then run
     per set in set order, as with batch_size 1, so the outputs are the same. flush() fuses the rest.
+    fusion_workers > 1 (batched only) fuses that many batches at once on worker threads, one torch
+    thread each: on 2 cores ~1.6x the throughput of one, and unlike 2 intra-op torch threads no op
+    waits for a descheduled thread; batches are still emitted in order, from the calling thread.
     emit_clock(now_ns), if given, is called before a set's outputs go to the sink with the clock at
     which the set was completed (a batched set's outputs leave later than that).
     """
@@ -115,11 +122,13 @@ class FusionCore:
     def __init__(self, settings: FusionSettings, pipeline: Any, sink: FusionSink, stats: NodeStats,
                  warn: Callable[[str, str], None], pose_body: Optional[PoseBody] = None,
                  vertex_region: Optional[np.ndarray] = None, parents: Optional[np.ndarray] = None,
-                 batch_size: int = 1, emit_clock: Optional[Callable[[int], None]] = None):
+                 batch_size: int = 1, emit_clock: Optional[Callable[[int], None]] = None, fusion_workers: int = 1):
         if settings.smoothing is not None and pose_body is None:
             raise ValueError("smoothing needs pose_body to re-pose the mesh from the smoothed parameters")
         if batch_size < 1:
             raise ValueError(f"batch_size: got {batch_size}, expected >= 1")
+        if fusion_workers < 1 or (fusion_workers > 1 and batch_size == 1):
+            raise ValueError(f"fusion_workers: got {fusion_workers}, expected 1, or more with batch_size > 1")
         if batch_size > 1 and not hasattr(pipeline, "fuse_prepared"):
             raise ValueError(f"batch_size {batch_size} needs a pipeline with prepare / fuse_prepared "
                              f"(FusionPipeline), got {type(pipeline).__name__}")
@@ -140,6 +149,9 @@ class FusionCore:
         self.emit_clock = emit_clock
         self._clock_ns = 0  # the clock of the latest on_view / tick: when a set completes
         self._queue: List[Tuple[_Completed, Any]] = []  # batched: (set, prepared set) waiting for fusion
+        self._fusion_workers = fusion_workers
+        self._workers = ThreadPoolExecutor(fusion_workers, "fusion") if fusion_workers > 1 else None
+        self._running: Deque[Tuple[List[_Completed], Future]] = deque()  # batches being fused, oldest first
         stats.expect(settings.view_topics)
         self.sync = ApproximateTimeSynchronizer(
             settings.view_topics, slop_ns=settings.slop_ns, queue_size=settings.queue_size,
@@ -189,18 +201,37 @@ class FusionCore:
         self._clock_ns = now_ns
         self.sync.tick(now_ns)
 
-    def flush(self) -> None:
-        """Fuse and emit the sets still queued for a batch (batch_size > 1; nothing to do otherwise)."""
+    def flush(self, wait: bool = True) -> None:
+        """Fuse the sets queued for a batch (batch_size > 1; nothing to do otherwise) and emit them.
+
+        With fusion workers the batch starts on a worker; wait=False emits only the batches done by
+        then (at most fusion_workers stay running), wait=True all of them (the end of a replay)."""
         queue, self._queue = self._queue, []
-        if not queue:
-            return
+        if queue:
+            sets, prepared = [done for done, _ in queue], [p for _, p in queue]
+            if self._workers is None:
+                self._emit_batch(sets, lambda: self.pipeline.fuse_prepared(prepared))
+            else:
+                self._running.append((sets, self._workers.submit(self.pipeline.fuse_prepared, prepared)))
+        while self._running and (wait or len(self._running) >= self._fusion_workers or self._running[0][1].done()):
+            sets, future = self._running.popleft()
+            self._emit_batch(sets, future.result)
+
+    def close(self) -> None:
+        """flush() the last sets, then stop the fusion workers."""
+        self.flush()
+        if self._workers is not None:
+            self._workers.shutdown()
+
+    def _emit_batch(self, sets: List["_Completed"], fused: Callable[[], List[Any]]) -> None:
+        """Emit every set of a batch in order; fused() -> their outputs (an error counts for each set)."""
         try:
-            outputs = self.pipeline.fuse_prepared([prepared for _, prepared in queue])
+            outputs = fused()
         except Exception as exc:  # noqa: BLE001 -- as the synchroniser does for a callback: count, warn, go on
-            for done, _ in queue:
+            for done in sets:
                 self._on_sync_error(done.synced, exc)
             return
-        for (done, _), out in zip(queue, outputs):
+        for done, out in zip(sets, outputs):
             try:
                 self._emit(done, out, out.body.latency_ms)
             except Exception as exc:  # noqa: BLE001
@@ -231,7 +262,7 @@ class FusionCore:
             return
         self._queue.append((done, prepared))
         if len(self._queue) >= self.batch_size:
-            self.flush()
+            self.flush(wait=False)
 
     def _emit(self, done: _Completed, out: Any, fuse_ms: float) -> None:
         """Smooth one fused set and hand body, mesh and markers (when due) to the sink.
@@ -259,9 +290,9 @@ class FusionCore:
                                     topology_id=self._topology_id(vertices, out.faces),
                                     vertices=np.asarray(vertices, np.float32), faces=np.asarray(out.faces, np.uint32)))
         if self._due("marker", stamp):
-            markers = body_markers(vertices, out.faces, joints, body.frame_id, stamp, parents=self.parents,
-                                   vertex_region=self.vertex_region, face_stride=self.settings.marker_face_stride)
-            self.sink.markers(marker_array_cdr(markers))
+            self.sink.markers(functools.partial(
+                _markers_cdr, vertices, out.faces, joints, body.frame_id, stamp, self.parents, self.vertex_region,
+                self.settings.marker_face_stride))
 
     def _due(self, output: str, stamp: int) -> bool:
         """Rate limit on the set stamps, so a bag replayed at any speed gives the same output.
@@ -287,6 +318,13 @@ class FusionCore:
         statuses = self.stats.report(now_ns, extra_drops={f"sync_{k}": v for k, v in self.sync.drops.items()})
         statuses[1].values["pending_views"] = str(self.sync.pending())
         return statuses
+
+
+def _markers_cdr(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, frame_id: str, stamp_ns: int,
+                 parents: np.ndarray, vertex_region: np.ndarray, face_stride: int) -> bytes:
+    """The body's MarkerArray (mesh per region, joints, skeleton) as CDR bytes."""
+    return marker_array_cdr(body_markers(vertices, faces, joints, frame_id, stamp_ns, parents=parents,
+                                         vertex_region=vertex_region, face_stride=face_stride))
 
 
 def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:

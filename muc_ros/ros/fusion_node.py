@@ -10,7 +10,7 @@ the edge, outputs published as CDR bytes. See config/muc.yaml for every paramete
 from __future__ import annotations
 
 import sys
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -81,8 +81,8 @@ class FusionNode(Node):
     def mesh(self, mesh: BodyMesh) -> None:
         self._pub_mesh.publish(convert.to_cdr(mesh))
 
-    def markers(self, cdr: bytes) -> None:
-        self._pub_markers.publish(cdr)
+    def markers(self, build: Callable[[], bytes]) -> None:
+        self._pub_markers.publish(build())
 
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now()
