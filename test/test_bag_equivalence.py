@@ -3,7 +3,6 @@ same fused sets and parameters (within 1e-5) as `muc-ros replay` of the same bag
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 
@@ -14,6 +13,7 @@ from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
 from muc_ros.bag.replay import replay_bag
 from muc_ros.bag.sim_bag import write_sim_bag
+from muc_ros.ros.probe import ProcessGroup
 
 pytestmark = pytest.mark.graph
 
@@ -46,17 +46,6 @@ def _ros_args(params: dict) -> list:
     return args
 
 
-def _stop(proc: subprocess.Popen) -> str:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate(timeout=10)
-    return out or ""
-
-
 def _bodies(path):
     with BagReader(path) as r:
         return [C.fused_from_msg(r.deserialize(m)) for m in r.messages(["/fused_body"])]
@@ -68,27 +57,24 @@ def test_bag_play_into_live_node_equals_offline_replay(tmp_path, ros_domain_env,
     offline = _bodies(replay_bag(bag, tmp_path / "offline.mcap", params=params).output)
     assert len(offline) == 10
 
-    env = ros_domain_env
-    node = subprocess.Popen([sys.executable, "-m", "muc_ros.ros.fusion_node"] + _ros_args(params), env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    recorder = subprocess.Popen([sys.executable, "-m", "muc_ros.cli", "bag", "record", "/fused_body", "-o",
-                                 str(tmp_path / "live"), "--max-messages", str(len(offline)), "--quiet"],
-                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    logs = {}
-    try:
+    with ProcessGroup(tmp_path) as g:
+        g.start("node", [sys.executable, "-m", "muc_ros.ros.fusion_node"] + _ros_args(params), ros_domain_env)
+        g.start("recorder", [sys.executable, "-m", "muc_ros.cli", "bag", "record", "/fused_body", "-o",
+                             str(tmp_path / "live"), "--max-messages", str(len(offline))], ros_domain_env)
+        # the recorder subscribes once it has seen the node's publisher: only then may the views flow
+        g.wait_for("recorder", "recording /fused_body", 90)
         player = subprocess.run([sys.executable, "-m", "muc_ros.cli", "bag", "play", str(bag), "--quiet",
                                  "--topics", *[f"/{c}/view_estimate" for c in CAMERAS],
-                                 "--wait-for-subscribers", "60", "--delay", "2"],
-                                env=env, capture_output=True, text=True, timeout=120)
+                                 "--wait-for-subscribers", "60", "--delay", "1"],
+                                env=ros_domain_env, capture_output=True, text=True, timeout=120)
         assert player.returncode == 0, player.stdout + player.stderr
         try:
-            recorder.wait(timeout=30)  # it stops by itself after len(offline) messages
+            g.procs["recorder"].wait(timeout=30)  # it stops by itself after len(offline) messages
         except subprocess.TimeoutExpired:
             pass
-    finally:
-        logs["recorder"] = _stop(recorder)
-        logs["node"] = _stop(node)
-    assert recorder.returncode == 0, logs
+        logs = {name: g.output(name) for name in ("recorder", "node")}
+        assert g.stop("recorder") == 0, logs
+        g.stop("node")
     live = _bodies(tmp_path / "live")
     assert [b.stamp_ns for b in live] == [b.stamp_ns for b in offline], logs
     for a, b in zip(live, offline):
