@@ -59,8 +59,8 @@ def test_rig_reproduces_the_body_models_face_landmarks(model):
 
 
 def test_jaw_opening_is_recovered(model, fitter):
-    """Jaw only, random head pose and image scale. Measured: mean |error| 0.009 rad (max 0.018) with
-    perfect points, 0.013 rad (max 0.030) with 1 mm noise; what remains is the prior and the
+    """Jaw only, random head pose and image scale. Measured: mean |error| 0.010 rad (max 0.020) with
+    perfect points, 0.014 rad (max 0.032) with 1 mm noise; what remains is the prior and the
     embedded model's "jaw drop" blendshape, which moves the lips like the jaw."""
     jaw = torch.zeros(16, 3)
     jaw[:, 0] = torch.linspace(0.0, 0.45, 16)
@@ -76,8 +76,8 @@ def test_jaw_opening_is_recovered(model, fitter):
 
 
 def test_expression_and_head_rotation_are_recovered(model, fitter):
-    """Measured |error| per coefficient with perfect points: 0.21-0.35, cheek puff (5, no fitted
-    landmark on the cheeks) 0.56, against 0.66 mean |true value|: the prior (4 mm landmark noise)
+    """Measured |error| per coefficient with perfect points: 0.20-0.33, cheek puff (5, no fitted
+    landmark on the cheeks) 0.54, against 0.66 mean |true value|: the prior (4 mm landmark noise)
     shrinks what 1 mm-per-unit blendshapes show."""
     rng = np.random.default_rng(2)
     jaw = torch.zeros(24, 3)

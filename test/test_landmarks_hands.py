@@ -129,7 +129,7 @@ def test_part_fitter_neutral_without_hands_deterministic_and_warm(model):
     assert not first.face.found and not first.face.pose.any() and not first.face.expression.any()
     again = PartFitter(model).fit([("cam0", 100, lm)])[0]
     assert np.array_equal(first.left_hand.pose, again.left_hand.pose)
-    # next frame of the same camera: warm start (fewer iterations) lands on the same hand
+    # next frame of the same camera (hands start from their landmarks every frame) lands on the same hand
     warm = parts.fit([("cam0", 133_000_000, lm)])[0]
     assert np.degrees(float(joint_angle_error(torch.as_tensor(warm.left_hand.pose)[None],
                                               torch.as_tensor(first.left_hand.pose)[None]).max())) < 2.0

@@ -6,7 +6,7 @@ Rotations are axis-angle in radians; lengths in metres.
 
 from __future__ import annotations
 
-from typing import List, Sequence, Tuple, Union
+from typing import Sequence, Tuple, Union
 
 import torch
 
@@ -91,18 +91,10 @@ class KinematicTree:
         return glob_t, glob_r, glob_t - (glob_r @ joints[..., None])[..., 0]
 
 
-def rigid_transforms(
-    rot: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor, levels: List[torch.Tensor]
-) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """KinematicTree(parents, levels).transforms(rot, joints), for a tree used once (a model builds
-    its KinematicTree once). parents (J,) long, -1 at the root; levels: joint indices per depth."""
-    return KinematicTree(parents.tolist(), [lv.tolist() for lv in levels], rot.device).transforms(rot, joints)
-
-
 def transform_rows(skin_r: torch.Tensor, skin_t: torch.Tensor) -> torch.Tensor:
     """The joints' [R | t] as rows to blend with the skinning weights.
 
-    skin_r (B, J, 3, 3), skin_t (B, J, 3) from rigid_transforms. Returns (B*12, J): row
+    skin_r (B, J, 3, 3), skin_t (B, J, 3) from KinematicTree.transforms. Returns (B*12, J): row
     b*12 + 4*i + k holds entry (i, k) of item b's 3x4 [R | t] for every joint.
     """
     bsz, num_joints = skin_r.shape[:2]

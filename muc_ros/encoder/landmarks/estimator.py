@@ -55,9 +55,10 @@ class LandmarkEstimator:
     body_model: a muc_ros.body BodyModel (the fits use its rest pose, betas 0).
     intrinsics: {camera_id: (fx, fy, cx, cy)} pixels for cameras whose intrinsics are known; any
     other camera gets square pixels, the principal point at the centre and `hfov_deg` across the width.
-    warm_start: start each camera's fit from its previous solution when that is at most
-    max_warm_gap_ns older and fitted well (body: RMS residual below max_warm_residual_m; hands
-    and face: accepted, see parts.py).
+    warm_start: start each camera's body and face fits from their previous solutions when those
+    are at most max_warm_gap_ns older and fitted well (body: RMS residual below
+    max_warm_residual_m; face: accepted, see parts.py); hands start from their own landmarks
+    every frame (hands.py).
     """
 
     def __init__(self, body_model, intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,

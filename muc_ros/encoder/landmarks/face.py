@@ -39,8 +39,10 @@ from typing import Optional, Tuple
 import numpy as np
 import torch
 
-from muc_ros.encoder.landmarks.solver import inverse_right_jacobian, levenberg_marquardt, skew
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.encoder.landmarks.solver import (
+    EYE3, inverse_right_jacobian, kabsch_rotation, levenberg_marquardt, rotation_log, skew,
+)
+from muc_ros.fusion.rotations import axis_angle_to_matrix
 
 NUM_FACE_MESH = 468
 FIRST_SMPLX_FACE_JOINT = 76
@@ -110,8 +112,8 @@ class FaceRig:
     def points(self, jaw_rotation: torch.Tensor, expression: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
         """jaw_rotation (B, 3, 3), expression (B, NE) -> landmarks (B, 51, 3) metres (body model frame,
         body at rest) and the jaw lever b + B e (B, 51, 3)."""
-        base = self.a + (self.A @ expression[:, None, :, None])[..., 0]
-        lever = self.b + (self.B @ expression[:, None, :, None])[..., 0]
+        base = self.a + (expression @ self.A.reshape(-1, self.num_expression).T).reshape(-1, NUM_SMPLX_FACE, 3)
+        lever = self.b + (expression @ self.B.reshape(-1, self.num_expression).T).reshape(-1, NUM_SMPLX_FACE, 3)
         moved = (jaw_rotation[:, None] @ lever[..., None])[..., 0] - lever
         return base + moved, lever
 
@@ -124,10 +126,7 @@ def similarity_align(source: torch.Tensor, target: torch.Tensor, weight: torch.T
     mu_s, mu_t = (w * source).sum(1, keepdim=True), (w * target).sum(1, keepdim=True)
     xs, xt = source - mu_s, target - mu_t
     cov = (w * xt).transpose(1, 2) @ xs
-    u, sv, vh = torch.linalg.svd(cov)
-    sign = torch.sign(torch.linalg.det(u @ vh))
-    d = torch.stack([torch.ones_like(sign), torch.ones_like(sign), sign], -1)
-    rot = u @ torch.diag_embed(d) @ vh
+    rot, sv, d = kabsch_rotation(cov)
     var = (w * xs * xs).sum((1, 2)).clamp_min(1e-18)
     scale = (sv * d).sum(-1) / var
     trans = mu_t[:, 0] - scale[:, None] * (rot @ mu_s.transpose(1, 2))[..., 0]
@@ -138,11 +137,16 @@ class FaceFitter:
     """Batched fit of jaw pose and expression to MediaPipe face-mesh points (module docstring).
 
     landmark_noise_m: the typical error of an aligned observed landmark on the neutral face, which
-    scales the priors.
+    scales the priors. initial_damping: the solver's starting damping, whose unit floor (solver.py)
+    must sit below this fit's normal equations: its residuals are metres on the neutral face, so their
+    entries are ~1e-4 per expression unit squared and ~1e-1 per jaw radian squared, and at 1e-3 the
+    floor held every step to a small fraction of the Gauss-Newton step (8 iterations to converge).
+    At 1e-6 a cold fit of synthetic faces converges in 2 iterations and a warm one in 1; the
+    defaults (3 and 2) keep one in hand for real face meshes.
     """
 
-    def __init__(self, body_model, iterations: int = 5, warm_iterations: int = 3, landmark_noise_m: float = 0.004,
-                 initial_damping: float = 1e-3):
+    def __init__(self, body_model, iterations: int = 3, warm_iterations: int = 2, landmark_noise_m: float = 0.004,
+                 initial_damping: float = 1e-6):
         self.rig = FaceRig(body_model)
         self.iterations = iterations
         self.warm_iterations = warm_iterations
@@ -160,19 +164,23 @@ class FaceFitter:
         aligned = scale[:, None, None] * (observed @ rot.transpose(1, 2)) + trans[:, None]
         return points, lever, aligned, rot
 
-    def _evaluate(self, state, observed: torch.Tensor, weight: torch.Tensor):
+    def _evaluate(self, state, observed: torch.Tensor, weight: torch.Tensor, jacobian: bool):
+        """Residuals (B, 159 + NE), their Jacobian (B, 159 + NE, 3 + NE) or None, and the alignment's
+        rotation (B, 3, 3)."""
         jaw, expression = state
         batch, ne = expression.shape
         points, lever, aligned, rot = self._align(state, observed, weight)
         sw = weight.sqrt()[..., None]
-        theta = matrix_to_axis_angle(jaw)
+        theta = rotation_log(jaw)
         limits = torch.relu(theta - self._hi) - torch.relu(self._lo - theta)
         residuals = torch.cat([(sw * (points - aligned)).reshape(batch, -1), self._jaw_prior * theta, limits,
                                self._expr_prior * expression], 1)
+        if not jacobian:
+            return residuals, None, (rot,)
         n = 3 * NUM_SMPLX_FACE
         jac = torch.zeros(batch, residuals.shape[1], self._unknowns)
         d_jaw = -(jaw[:, None] @ skew(lever))  # (B, 51, 3, 3)
-        d_expr = self.rig.A + (jaw[:, None] - torch.eye(3)) @ self.rig.B  # (B, 51, 3, NE)
+        d_expr = self.rig.A + (jaw[:, None] - EYE3) @ self.rig.B  # (B, 51, 3, NE)
         jac[:, :n, :3] = (sw[..., None] * d_jaw).reshape(batch, n, 3)
         jac[:, :n, 3:] = (sw[..., None] * d_expr).reshape(batch, n, ne)
         basis = self._similarity_basis(aligned, sw)  # (B, n, 7) orthonormal
@@ -190,7 +198,7 @@ class FaceFitter:
         of the aligned points (B, 51, 3) makes: 3 shifts, 3 turns, 1 scaling. The alignment is
         re-solved every step, so the step must not spend itself on these (variable projection)."""
         centred = aligned - aligned.mean(1, keepdim=True)
-        eye = torch.eye(3).expand(aligned.shape[0], aligned.shape[1], 3, 3)
+        eye = EYE3.expand(aligned.shape[0], aligned.shape[1], 3, 3)
         turns = -skew(centred)  # column k: e_k x p
         dirs = torch.cat([eye, turns, centred[..., None]], -1) * sw[..., None]  # (B, 51, 3, 7)
         q, _ = torch.linalg.qr(dirs.reshape(aligned.shape[0], -1, 7))
@@ -215,9 +223,10 @@ class FaceFitter:
         if init is None:
             init = (torch.eye(3).expand(batch, 3, 3).clone(), torch.zeros(batch, self.rig.num_expression))
         (jaw, expression), residuals, (rot,) = levenberg_marquardt(
-            init, lambda s: self._evaluate(s, observed, weight), self._apply, iterations, self.initial_damping)
+            init, lambda s, jacobian: self._evaluate(s, observed, weight, jacobian), self._apply, iterations,
+            self.initial_damping)
         point_res = residuals[:, :3 * NUM_SMPLX_FACE].reshape(batch, NUM_SMPLX_FACE, 3)
         point_res = point_res / weight.sqrt().clamp_min(1e-9)[..., None]
         rms = ((point_res.pow(2).sum(-1) * weight).sum(1) / weight.sum(1).clamp_min(1e-9)).sqrt()
-        return FaceFit(jaw_pose=matrix_to_axis_angle(jaw), expression=expression, residual_m=rms,
+        return FaceFit(jaw_pose=rotation_log(jaw), expression=expression, residual_m=rms,
                        head_rotation=rot.transpose(1, 2), jaw_rotation=jaw)

@@ -30,7 +30,9 @@ from typing import List, Optional, Tuple
 import torch
 
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
-from muc_ros.encoder.landmarks.solver import block_diag, inverse_right_jacobian, levenberg_marquardt, skew, swing
+from muc_ros.encoder.landmarks.solver import (
+    inverse_right_jacobian, kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks, swing,
+)
 from muc_ros.encoder.landmarks.topology import (
     LANDMARK_FIT_WEIGHT,
     LANDMARK_NAMES,
@@ -39,12 +41,13 @@ from muc_ros.encoder.landmarks.topology import (
     TORSO_LANDMARKS,
     body_pose_limits,
 )
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.fusion.rotations import axis_angle_to_matrix
 
 NUM_UNKNOWNS = 3 * NUM_FIT_JOINTS + 7  # rotation updates (66), offset (3), log scale (1), translation (3)
 _OFFSET, _LOG_SCALE, _TRANSL = slice(66, 69), 69, slice(70, 73)
 MIN_DEPTH_M = 0.2
 _STIFF_JOINTS = (3, 6, 9, 12, 13, 14)  # spine, neck, collars: body joint numbers (1..21)
+_EYE2 = torch.eye(2)
 _STATE_FIELDS = ("local_rotations", "offset", "log_scale", "transl")
 # Cold-start bone swings, applied group by group: (joint, landmark at the bone's start, at its end)
 LIMB_INIT_GROUPS = tuple(
@@ -68,6 +71,10 @@ class FitState:
     offset: torch.Tensor
     log_scale: torch.Tensor
     transl: torch.Tensor
+
+    def fields(self) -> Tuple[torch.Tensor, ...]:
+        """(local_rotations, offset, log_scale, transl), the solver's state."""
+        return tuple(getattr(self, f) for f in _STATE_FIELDS)
 
     def select(self, index: int) -> "FitState":
         """One sample's state, kept batched: (1, ...)."""
@@ -142,6 +149,8 @@ class PoseFitter:
         self._lo, self._hi = torch.as_tensor(lo), torch.as_tensor(hi)
         self._scale_weight = 0.01 / scale_sigma
         self._fit_weight = torch.as_tensor(LANDMARK_FIT_WEIGHT)
+        #: LIMB_INIT_GROUPS as (joints, start landmarks, end landmarks) index tensors per group
+        self._limb_groups = [tuple(torch.as_tensor(column) for column in zip(*group)) for group in LIMB_INIT_GROUPS]
         self._rest_points = skeleton.forward_kinematics(torch.eye(3).expand(1, NUM_FIT_JOINTS, 3, 3))[0]  # (1, 33, 3)
 
     def target(self, world: torch.Tensor, rays: torch.Tensor, visibility: torch.Tensor,
@@ -165,16 +174,12 @@ class PoseFitter:
         w = weight[:, TORSO_LANDMARKS, None]
         src_mean = (w * src).sum(1, keepdim=True) / w.sum(1, keepdim=True)
         dst_mean = (w * dst).sum(1, keepdim=True) / w.sum(1, keepdim=True)
-        u, _, vh = torch.linalg.svd((w * (dst - dst_mean)).transpose(1, 2) @ (src - src_mean))
-        sign = torch.sign(torch.linalg.det(u @ vh))
-        fix = torch.diag_embed(torch.stack([torch.ones_like(sign), torch.ones_like(sign), sign], -1))
-        local[:, 0] = u @ fix @ vh
-        for group in LIMB_INIT_GROUPS:
+        local[:, 0] = kabsch_rotation((w * (dst - dst_mean)).transpose(1, 2) @ (src - src_mean))[0]
+        for joints, starts, ends in self._limb_groups:  # the bones of a group lie on different limbs
             posed, _, rotations = self.skeleton.forward_kinematics(local)
-            for joint, start, end in group:
-                turn = swing(posed[:, end] - posed[:, start], world[:, end] - world[:, start])
-                parent = rotations[:, int(self.skeleton.parents[joint])]
-                local[:, joint] = parent.transpose(1, 2) @ turn @ parent @ local[:, joint]
+            turn = swing(posed[:, ends] - posed[:, starts], world[:, ends] - world[:, starts])  # (B, n, 3, 3)
+            parent = rotations[:, self.skeleton.parents[joints]]
+            local[:, joints] = parent.transpose(-1, -2) @ turn @ parent @ local[:, joints]
         posed, _, _ = self.skeleton.forward_kinematics(local)
         offset = (dst_mean - (w * posed[:, TORSO_LANDMARKS]).sum(1, keepdim=True) / w.sum(1, keepdim=True))[:, 0]
         return FitState(local, offset, torch.zeros(batch), self._linear_translation(posed, target))
@@ -206,7 +211,7 @@ class PoseFitter:
         z_ref = state.transl[:, 2:3].detach().clamp_min(0.5)[:, None]  # (B, 1, 1)
         image_scale = target.image_sqrt_w[..., None] * z_ref
         image_res = image_scale * (q[..., :2] / depth - target.rays)
-        theta = matrix_to_axis_angle(state.local_rotations[:, 1:]).reshape(batch, 63)
+        theta = rotation_log(state.local_rotations[:, 1:]).reshape(batch, 63)
         limits = torch.relu(theta - self._hi) - torch.relu(self._lo - theta)
         residuals = torch.cat([world_res.reshape(batch, -1), image_res.reshape(batch, -1), self._prior * theta, limits,
                                self._scale_weight * state.log_scale[:, None]], dim=1)
@@ -214,26 +219,25 @@ class PoseFitter:
             return residuals, None, (points, positions)
         n_world, n_image = 3 * NUM_LANDMARKS, 2 * NUM_LANDMARKS
         jac = torch.zeros(batch, residuals.shape[1], NUM_UNKNOWNS)
-        lever = points[:, :, None] - positions[:, None]  # (B, 33, 22, 3)
-        d_point = -(skew(lever) @ rotations[:, None]) * self.skeleton.chain[None, :, :, None, None]  # (B,33,22,3,3)
+        lever = (points[:, :, None] - positions[:, None]) * self.skeleton.chain[None, :, :, None]  # (B, 33, 22, 3)
+        # d_point[..., k, :] = dp_i / dd_jk = column k of -[lever]x G_j = G_j e_k x lever: (B, 33, 22, 3, 3)
+        d_point = torch.linalg.cross(rotations.transpose(-1, -2)[:, None], lever[..., None, :])
         d_world = d_point * target.world_sqrt_w[:, :, None, None, None]
-        jac[:, :n_world, :66] = d_world.permute(0, 1, 3, 2, 4).reshape(batch, n_world, -1)
+        jac[:, :n_world, :66] = d_world.permute(0, 1, 4, 2, 3).reshape(batch, n_world, -1)
         jac[:, :n_world, _OFFSET] = (target.world_sqrt_w[..., None, None] * torch.eye(3)).reshape(batch, n_world, 3)
         jac[:, :n_world, _LOG_SCALE] = -(target.world_sqrt_w[..., None] * scale * target.world).reshape(batch, n_world)
-        zero = torch.zeros_like(depth[..., 0])
-        inv_z = 1.0 / depth[..., 0]
-        d_proj = torch.stack([torch.stack([inv_z, zero, -q[..., 0] * inv_z**2], -1),
-                              torch.stack([zero, inv_z, -q[..., 1] * inv_z**2], -1)], -2)
-        d_proj = d_proj * image_scale[..., None]  # (B, 33, 2, 3)
-        d_image = d_proj[:, :, None] @ d_point  # (B, 33, 22, 2, 3)
+        inv_z = 1.0 / depth  # (B, 33, 1)
+        d_proj = torch.cat([inv_z[..., None] * _EYE2, -(q[..., :2] * inv_z**2)[..., None]], -1)  # (B, 33, 2, 3)
+        d_proj = d_proj * image_scale[..., None]
+        d_image = d_point @ d_proj.transpose(-1, -2)[:, :, None]  # (B, 33, 22, 3, 2): joint, k, image axis
         rows = slice(n_world, n_world + n_image)
-        jac[:, rows, :66] = d_image.permute(0, 1, 3, 2, 4).reshape(batch, n_image, -1)
+        jac[:, rows, :66] = d_image.permute(0, 1, 4, 2, 3).reshape(batch, n_image, -1)
         jac[:, rows, _TRANSL] = d_proj.reshape(batch, n_image, 3)
-        inv_jr = block_diag(inverse_right_jacobian(theta.reshape(batch, 21, 3)))
+        inv_jr = inverse_right_jacobian(theta.reshape(batch, 21, 3))  # (B, 21, 3, 3)
         first = n_world + n_image
-        jac[:, first:first + 63, 3:66] = self._prior[:, None] * inv_jr
+        set_diagonal_blocks(jac[:, first:first + 63, 3:66], self._prior.reshape(21, 3, 1) * inv_jr)
         active = ((theta > self._hi) | (theta < self._lo)).to(theta.dtype)
-        jac[:, first + 63:first + 126, 3:66] = active[..., None] * inv_jr
+        set_diagonal_blocks(jac[:, first + 63:first + 126, 3:66], active.reshape(batch, 21, 3, 1) * inv_jr)
         jac[:, -1, _LOG_SCALE] = self._scale_weight
         return residuals, jac, (points, positions)
 
@@ -248,15 +252,15 @@ class PoseFitter:
         state = self.initial_state(target) if init is None else init
         iterations = self.iterations if init is None else self.warm_iterations
         final, _, posed = levenberg_marquardt(
-            [getattr(state, f) for f in _STATE_FIELDS],
-            lambda s: self.evaluate(FitState(*s), target, jacobian=True),
-            lambda s, step: [getattr(self._apply(FitState(*s), step), f) for f in _STATE_FIELDS],
+            state.fields(),
+            lambda s, jacobian: self.evaluate(FitState(*s), target, jacobian),
+            lambda s, step: self._apply(FitState(*s), step).fields(),
             iterations, self.initial_damping)
         state = FitState(*final)
         points, positions = posed
         scale = torch.exp(state.log_scale)
         residual_m = (points + state.offset[:, None] - scale[:, None, None] * target.world).norm(dim=-1)
-        axis_angle = matrix_to_axis_angle(state.local_rotations)
+        axis_angle = rotation_log(state.local_rotations)
         return FitResult(
             global_orient=axis_angle[:, 0],
             body_pose=axis_angle[:, 1:].reshape(-1, 63),

@@ -27,13 +27,15 @@ about itself is not observable from directions; the prior keeps it near zero.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence, Tuple
+from typing import Sequence, Tuple
 
 import numpy as np
 import torch
 
-from muc_ros.encoder.landmarks.solver import block_diag, inverse_right_jacobian, levenberg_marquardt, skew, swing
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.encoder.landmarks.solver import (
+    inverse_right_jacobian, kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks, swing,
+)
+from muc_ros.fusion.rotations import axis_angle_to_matrix
 
 NUM_HAND_LANDMARKS = 21
 NUM_FINGER_JOINTS = 15
@@ -114,8 +116,8 @@ def hand_pose_sigma(side: str) -> np.ndarray:
 @dataclass
 class HandFit:
     """hand_pose (B, 45) axis-angle radians relative to the flat hand; residual_rad (B,) RMS angle
-    between fitted and observed bones; local_rotations (B, 16, 3, 3) the warm start (the first is
-    the hand's rotation from the body model frame to the camera axes)."""
+    between fitted and observed bones; local_rotations (B, 16, 3, 3) the fitted rotations (the first
+    is the hand's rotation from the body model frame to the camera axes)."""
 
     hand_pose: torch.Tensor
     residual_rad: torch.Tensor
@@ -128,12 +130,15 @@ class HandFitter:
 
     body_model: a muc_ros.body BodyModel (its rest pose, betas 0, gives the bones).
     direction_noise: the typical error of an observed bone direction (radians), which scales the prior.
+    Every fit starts from its own landmarks (initial_rotations), never from the previous frame: that
+    start is within a few degrees of the optimum, so `iterations` LM steps (2: on synthetic hands,
+    perfect, 3 mm noisy or jittered by 1-2 px, a third changes nothing) finish it, where the
+    previous frame's hand, several degrees off under 1-2 px of landmark jitter, led LM into poorer
+    minima (higher residual, more hands rejected).
     """
 
-    def __init__(self, body_model, iterations: int = 5, warm_iterations: int = 3, direction_noise: float = 0.1,
-                 initial_damping: float = 1e-3):
+    def __init__(self, body_model, iterations: int = 2, direction_noise: float = 0.1, initial_damping: float = 1e-3):
         self.iterations = iterations
-        self.warm_iterations = warm_iterations
         self.initial_damping = initial_damping
         with torch.no_grad():
             rest = body_model(betas=torch.zeros(1, body_model.num_betas, dtype=body_model.dtype)).joints[0]
@@ -168,13 +173,15 @@ class HandFitter:
         ok = (length > 1e-6 * size).to(bones.dtype)
         return bones / length.clamp_min(1e-12)[..., None], ok
 
-    def global_rotations(self, local: torch.Tensor) -> torch.Tensor:
-        """(B, 16, 3, 3) local rotations (wrist = the hand's orientation) -> global rotations."""
-        out = torch.empty_like(local)
-        out[:, 0] = local[:, 0]
-        for level in self._levels:
-            out[:, level] = out[:, self._parents[level]] @ local[:, level]
-        return out
+    @staticmethod
+    def global_rotations(local: torch.Tensor) -> torch.Tensor:
+        """(B, 16, 3, 3) local rotations (wrist = the hand's orientation) -> global rotations. Hand
+        joint 1 + 3 f + k is segment k of finger f, so the five fingers chain down together."""
+        segments = local[:, 1:].reshape(-1, 5, 3, 3, 3)  # (B, finger, segment, 3, 3)
+        chain = [local[:, :1]]
+        for k in range(3):
+            chain.append(chain[-1] @ segments[:, :, k])
+        return torch.cat([local[:, :1], torch.stack(chain[1:], 2).reshape(-1, 15, 3, 3)], 1)
 
     def initial_rotations(self, directions: torch.Tensor, weight: torch.Tensor, sides: torch.Tensor) -> torch.Tensor:
         """Cold start (B, 16, 3, 3): the palm's orientation by Kabsch on the five wrist bones, then each
@@ -184,11 +191,8 @@ class HandFitter:
         rest = rest_bones / self._bone_length[sides][..., None]
         palm = _PALM_BONES - 1
         w = weight[:, palm, None]
-        u, _, vh = torch.linalg.svd((w * directions[:, palm]).transpose(1, 2) @ rest[:, palm])
-        sign = torch.sign(torch.linalg.det(u @ vh))
-        fix = torch.diag_embed(torch.stack([torch.ones_like(sign), torch.ones_like(sign), sign], -1))
         local = torch.eye(3).expand(batch, 16, 3, 3).clone()
-        local[:, 0] = u @ fix @ vh
+        local[:, 0] = kabsch_rotation((w * directions[:, palm]).transpose(1, 2) @ rest[:, palm])[0]
         for level, bones in zip(self._levels, self._level_bones):
             glob = self.global_rotations(local)
             current = (glob[:, level] @ rest_bones[:, bones, :, None])[..., 0]
@@ -197,24 +201,29 @@ class HandFitter:
             local[:, level] = parent.transpose(-1, -2) @ turn @ parent @ local[:, level]
         return local
 
-    def _evaluate(self, local: torch.Tensor, directions: torch.Tensor, weight: torch.Tensor, sides: torch.Tensor):
+    def _evaluate(self, local: torch.Tensor, directions: torch.Tensor, weight: torch.Tensor, sides: torch.Tensor,
+                  jacobian: bool):
+        """Residuals (B, 150), their Jacobian (B, 150, 48) or None, and the fitted unit bones (B, 20, 3)."""
         batch = local.shape[0]
         prior, lo, hi = self._prior[sides], self._lo[sides], self._hi[sides]
         glob = self.global_rotations(local)
         bone_rot = glob[:, self._bone_joint]  # (B, 20, 3, 3)
         fitted = (bone_rot @ self._rest_bones[sides][..., None])[..., 0] / self._bone_length[sides][..., None]
         bone_res = weight[..., None] * (fitted - directions)
-        theta = matrix_to_axis_angle(local[:, 1:]).reshape(batch, 45)
+        theta = rotation_log(local[:, 1:]).reshape(batch, 45)
         limits = torch.relu(theta - hi) - torch.relu(lo - theta)
         residuals = torch.cat([bone_res.reshape(batch, -1), prior * theta, LIMIT_WEIGHT * limits], 1)
+        if not jacobian:
+            return residuals, None, (fitted,)
         jac = torch.zeros(batch, residuals.shape[1], 48)
-        d_bone = -(skew(fitted)[:, :, None] @ glob[:, None]) * self._chain[None, :, :, None, None]  # (B, 20, 16, 3, 3)
-        d_bone = d_bone * weight[:, :, None, None, None]
-        jac[:, :60] = d_bone.permute(0, 1, 3, 2, 4).reshape(batch, 60, 48)
-        inv_jr = block_diag(inverse_right_jacobian(theta.reshape(batch, 15, 3)))
-        jac[:, 60:105, 3:] = prior[..., None] * inv_jr
+        # column k of -[v_i]x Q_j is Q_j e_k x v_i: (B, bone i, joint j, k, xyz), zero off the chain
+        lever = (weight[..., None] * fitted)[:, :, None] * self._chain[None, :, :, None]  # (B, 20, 16, 3)
+        d_bone = torch.linalg.cross(glob.transpose(-1, -2)[:, None], lever[..., None, :])  # (B, 20, 16, 3, 3)
+        jac[:, :60] = d_bone.permute(0, 1, 4, 2, 3).reshape(batch, 60, 48)
+        inv_jr = inverse_right_jacobian(theta.reshape(batch, 15, 3))  # (B, 15, 3, 3)
+        set_diagonal_blocks(jac[:, 60:105, 3:], prior.reshape(batch, 15, 3, 1) * inv_jr)
         active = ((theta > hi) | (theta < lo)).to(theta.dtype)
-        jac[:, 105:, 3:] = LIMIT_WEIGHT * active[..., None] * inv_jr
+        set_diagonal_blocks(jac[:, 105:, 3:], (LIMIT_WEIGHT * active).reshape(batch, 15, 3, 1) * inv_jr)
         return residuals, jac, (fitted,)
 
     @staticmethod
@@ -222,10 +231,9 @@ class HandFitter:
         (local,) = state
         return (local @ axis_angle_to_matrix(step.reshape(-1, 16, 3)),)
 
-    def fit(self, landmarks: torch.Tensor, sides: Sequence[str], init: Optional[torch.Tensor] = None) -> HandFit:
+    def fit(self, landmarks: torch.Tensor, sides: Sequence[str]) -> HandFit:
         """landmarks (B, 21, 3) MediaPipe hand landmarks in the camera axes (x right, y down, z
-        forward; pixels or any scale), sides: B of "left" / "right"; init: (B, 16, 3, 3) warm start
-        or None (cold)."""
+        forward; pixels or any scale), sides: B of "left" / "right"."""
         if landmarks.dim() != 3 or landmarks.shape[1:] != (NUM_HAND_LANDMARKS, 3) or len(sides) != landmarks.shape[0]:
             raise ValueError(f"HandFitter.fit: landmarks of shape {tuple(landmarks.shape)} for {len(sides)} sides, "
                              f"expected (B, 21, 3) and B sides")
@@ -234,13 +242,12 @@ class HandFitter:
             raise ValueError(f"HandFitter.fit: sides {sorted(unknown)}, expected {HAND_SIDES}")
         side_ids = torch.as_tensor([HAND_SIDES.index(s) for s in sides], dtype=torch.long)
         directions, weight = self.observed_directions(landmarks.to(torch.float32))
-        local = self.initial_rotations(directions, weight, side_ids) if init is None else init
-        iterations = self.iterations if init is None else self.warm_iterations
         (local,), _, (fitted,) = levenberg_marquardt(
-            [local], lambda s: self._evaluate(s[0], directions, weight, side_ids), self._apply, iterations,
-            self.initial_damping)
+            [self.initial_rotations(directions, weight, side_ids)],
+            lambda s, jacobian: self._evaluate(s[0], directions, weight, side_ids, jacobian), self._apply,
+            self.iterations, self.initial_damping)
         cos = (fitted * directions).sum(-1).clamp(-1.0, 1.0)
         angle = torch.acos(cos) * weight
         residual = (angle.pow(2).sum(1) / weight.sum(1).clamp_min(1.0)).sqrt()
-        return HandFit(hand_pose=matrix_to_axis_angle(local[:, 1:]).reshape(-1, 45), residual_rad=residual,
+        return HandFit(hand_pose=rotation_log(local[:, 1:]).reshape(-1, 45), residual_rad=residual,
                        local_rotations=local)

@@ -1,5 +1,6 @@
 """Hands and face of a batch of views: MediaPipe hand landmarks and face mesh -> SMPL-X hand poses,
-jaw pose and expression, with per-camera warm starts and the confidences the tokens carry.
+jaw pose and expression, with per-camera warm starts of the face (the hands start from their own
+landmarks every frame, see hands.py) and the confidences the tokens carry.
 
 A part MediaPipe did not find stays neutral (zero pose, confidence 0). A found part whose fit
 residual stays above its acceptance threshold (a hand seen edge-on, a hand crop that caught the
@@ -80,8 +81,8 @@ def _found_part(lm: PoseLandmarks, points: np.ndarray, accepted: bool, residual:
 class PartFitter:
     """Fits the hands and faces of a batch of views (module docstring).
 
-    warm_start: start a camera's hand / face fit from its previous accepted solution when that is at
-    most max_warm_gap_ns older. max_hand_residual_rad, max_face_residual_m: acceptance thresholds.
+    warm_start: start a camera's face fit from its previous accepted solution when that is at most
+    max_warm_gap_ns older. max_hand_residual_rad, max_face_residual_m: acceptance thresholds.
     """
 
     def __init__(self, body_model, warm_start: bool = True, max_warm_gap_ns: int = 500_000_000,
@@ -131,25 +132,14 @@ class PartFitter:
     def _hands(self, views: Sequence[Tuple[str, int, PoseLandmarks]]) -> Dict[str, List[PartEstimate]]:
         """Both hands of every view, fitted in one batch: side -> one PartEstimate per view."""
         out = {side: [PartEstimate(False, False, np.zeros(45, np.float32)) for _ in views] for side in HAND_SIDES}
-        found = []
-        for i, (camera_id, _, lm) in enumerate(views):
-            for side in HAND_SIDES:
-                if getattr(lm, f"{side}_hand") is not None:
-                    found.append((i, side))
-                else:
-                    self._previous.pop((camera_id, side), None)
+        found = [(i, side) for i, (_, _, lm) in enumerate(views) for side in HAND_SIDES
+                 if getattr(lm, f"{side}_hand") is not None]
         if not found:
             return out
         observed = torch.as_tensor(np.stack([getattr(views[i][2], f"{side}_hand") for i, side in found]))
-        sides = [side for _, side in found]
-
-        def run(rows: List[int], init: Optional[tuple]):
-            fit = self.hands.fit(observed[rows], [sides[r] for r in rows], init=None if init is None else init[0])
-            return fit.residual_rad, (fit.local_rotations,), list(fit.hand_pose.numpy())
-
-        results = self._fit_batches([(views[i][0], side) for i, side in found], [views[i][1] for i, _ in found],
-                                    run, self.max_hand_residual_rad)
-        for (i, side), (ok, residual, pose) in zip(found, results):
+        fit = self.hands.fit(observed, [side for _, side in found])
+        accepted = (fit.residual_rad < self.max_hand_residual_rad).tolist()
+        for (i, side), ok, residual, pose in zip(found, accepted, fit.residual_rad.tolist(), fit.hand_pose.numpy()):
             lm = views[i][2]
             out[side][i] = _found_part(lm, getattr(lm, f"{side}_hand")[:, :2], ok, residual, HAND_RESIDUAL_SCALE_RAD,
                                        pose)

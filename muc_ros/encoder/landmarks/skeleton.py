@@ -11,12 +11,11 @@ millimetres that blend skinning and pose correctives add (measured in test_landm
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import List, Tuple
+from typing import Tuple
 
 import torch
 
-from muc_ros.body.lbs import rigid_transforms
-from muc_ros.body.skeleton import kinematic_levels
+from muc_ros.body.lbs import KinematicTree
 from muc_ros.encoder.landmarks.topology import ANCHOR_JOINT_OF_LANDMARK, NUM_FIT_JOINTS, SMPLX_JOINT_OF_LANDMARK
 
 
@@ -36,7 +35,7 @@ class LandmarkSkeleton:
     offsets: torch.Tensor
 
     def __post_init__(self) -> None:
-        self._levels: List[torch.Tensor] = [torch.tensor(level) for level in kinematic_levels(self.parents.tolist())]
+        self._tree = KinematicTree.of(self.parents.tolist())
         chain = torch.zeros(len(self.anchors), NUM_FIT_JOINTS)
         for i, joint in enumerate(self.anchors.tolist()):
             while joint >= 0:
@@ -67,6 +66,6 @@ class LandmarkSkeleton:
         """
         batch = local.shape[0]
         joints = self.rest_joints.expand(batch, NUM_FIT_JOINTS, 3)
-        positions, rotations, _ = rigid_transforms(local, joints, self.parents, self._levels)
+        positions, rotations, _ = self._tree.transforms(local, joints)
         points = positions[:, self.anchors] + (rotations[:, self.anchors] @ self.offsets[:, :, None])[..., 0]
         return points, positions, rotations

@@ -4,19 +4,24 @@ The body (fitting.py), hand (hands.py) and face (face.py) fits all minimise a su
 residuals over a batch of independent samples with a fixed number of damped Gauss-Newton steps:
 every sample's normal equations are solved in one batched call, and a step is kept only where it
 lowers that sample's cost (per-sample damping). A fixed iteration count makes every fit cost the
-same each frame and deterministic for the same input.
+same each frame and deterministic for the same input. The last candidate is evaluated without its
+Jacobian (nothing solves with it), so n iterations cost n Jacobians and n + 1 residual evaluations.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import torch
 
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
-#: residuals (B, R), Jacobian (B, R, N), and extra per-sample tensors (batch first) worth keeping
-Evaluation = Tuple[torch.Tensor, torch.Tensor, Tuple[torch.Tensor, ...]]
+#: residuals (B, R), Jacobian (B, R, N) or None when not asked for, and extra per-sample tensors
+#: (batch first) worth keeping
+Evaluation = Tuple[torch.Tensor, Optional[torch.Tensor], Tuple[torch.Tensor, ...]]
+EYE3 = torch.eye(3)
+_VEE = torch.tensor([7, 2, 3])  # (m - m^T) entries (2, 1), (0, 2), (1, 0) of a flattened 3 x 3
+_FAR_COS = -0.85  # rotation_log falls back to Shepperd's method beyond this cosine (about 148 degrees)
 
 
 def skew(v: torch.Tensor) -> torch.Tensor:
@@ -36,6 +41,43 @@ def swing(current: torch.Tensor, wanted: torch.Tensor) -> torch.Tensor:
     return axis_angle_to_matrix(axis * angle)
 
 
+def rotation_log(m: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) rotation matrices -> (..., 3) axis-angle, radians: the log map from the
+    antisymmetric part, v = sin(angle) axis, and angle = atan2(|v|, (trace - 1) / 2) (accurate
+    near zero, where acos of the trace is not). Rotations beyond about 148 degrees, where |v|
+    loses the axis, take fusion.rotations.matrix_to_axis_angle instead, element by element, so a
+    sample's result does not depend on the rest of the batch. About a quarter of the cost of
+    matrix_to_axis_angle at the fits' sizes (its op count), and the fits take it every evaluation."""
+    flat = (m - m.transpose(-1, -2)).flatten(-2)
+    v = 0.5 * flat[..., _VEE]
+    cos = 0.5 * (torch.diagonal(m, dim1=-2, dim2=-1).sum(-1, keepdim=True) - 1.0)
+    sin_sq = (v * v).sum(-1, keepdim=True)
+    sin = sin_sq.sqrt()
+    ratio = torch.where(sin_sq < 1e-8, 1.0 + sin_sq / 6.0, torch.atan2(sin, cos) / sin.clamp_min(1e-12))
+    out = v * ratio
+    far = cos < _FAR_COS
+    if bool(far.any()):
+        out = torch.where(far, matrix_to_axis_angle(m), out)
+    return out
+
+
+def det3(m: torch.Tensor) -> torch.Tensor:
+    """(..., 3, 3) -> (...,) determinants as the triple product of the rows (an LU costs far more
+    at this size)."""
+    return (torch.linalg.cross(m[..., 0, :], m[..., 1, :]) * m[..., 2, :]).sum(-1)
+
+
+def kabsch_rotation(cov: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The proper rotation R maximising trace(R^T cov), cov (..., 3, 3) = sum_i w_i target_i source_i^T
+    (Kabsch / Umeyama): R (..., 3, 3), the singular values of cov (..., 3) and the signs d (..., 3),
+    (1, 1, det(U V^T)), with R = U diag(d) V^T."""
+    u, sv, vh = torch.linalg.svd(cov)
+    sign = torch.sign(det3(u) * det3(vh))
+    ones = torch.ones_like(sign)
+    d = torch.stack([ones, ones, sign], -1)
+    return (u * d[..., None, :]) @ vh, sv, d
+
+
 def inverse_right_jacobian(theta: torch.Tensor) -> torch.Tensor:
     """(..., 3) axis-angle -> (..., 3, 3): d log(R exp(d)) / dd at d = 0."""
     angle_sq = (theta * theta).sum(-1, keepdim=True)[..., None]
@@ -45,16 +87,15 @@ def inverse_right_jacobian(theta: torch.Tensor) -> torch.Tensor:
     coeff = torch.where(small, torch.full_like(angle, 1.0 / 12.0),
                         1.0 / safe**2 - (1.0 + torch.cos(safe)) / (2.0 * safe * torch.sin(safe)))
     k = skew(theta)
-    return torch.eye(3) + 0.5 * k + coeff * (k @ k)
+    return EYE3 + 0.5 * k + coeff * (k @ k)
 
 
-def block_diag(blocks: torch.Tensor) -> torch.Tensor:
-    """(B, n, 3, 3) -> (B, 3n, 3n) block-diagonal."""
-    batch, n = blocks.shape[:2]
-    out = torch.zeros(batch, n, 3, n, 3)
+def set_diagonal_blocks(out: torch.Tensor, blocks: torch.Tensor) -> None:
+    """Write blocks (B, n, 3, 3) on the block diagonal of out (B, 3n, 3n), in place (out may be a
+    view into a Jacobian; what lies off the diagonal blocks is left as it is)."""
+    n = blocks.shape[1]
     idx = torch.arange(n)
-    out[:, idx, :, idx, :] = blocks.permute(1, 0, 2, 3)
-    return out.reshape(batch, 3 * n, 3 * n)
+    out.unflatten(1, (n, 3)).unflatten(3, (n, 3))[:, idx, :, idx, :] = blocks.transpose(0, 1)
 
 
 def pick(better: torch.Tensor, new: torch.Tensor, old: torch.Tensor) -> torch.Tensor:
@@ -64,31 +105,33 @@ def pick(better: torch.Tensor, new: torch.Tensor, old: torch.Tensor) -> torch.Te
 
 def levenberg_marquardt(
     state: Sequence[torch.Tensor],
-    evaluate: Callable[[Sequence[torch.Tensor]], Evaluation],
+    evaluate: Callable[[Sequence[torch.Tensor], bool], Evaluation],
     apply: Callable[[Sequence[torch.Tensor], torch.Tensor], Sequence[torch.Tensor]],
     iterations: int,
     initial_damping: float = 1e-3,
 ) -> Tuple[Tuple[torch.Tensor, ...], torch.Tensor, Tuple[torch.Tensor, ...]]:
-    """Batched LM from `state` (tensors, batch first): evaluate(state) -> (residuals, Jacobian, extras),
-    apply(state, step (B, N)) -> state. Returns the final state, its residuals (B, R) and extras."""
+    """Batched LM from `state` (tensors, batch first): evaluate(state, jacobian) -> (residuals,
+    Jacobian or None when jacobian is False, extras), apply(state, step (B, N)) -> state. Returns
+    the final state, its residuals (B, R) and extras."""
     state = tuple(state)
-    residuals, jac, extras = evaluate(state)
+    residuals, jac, extras = evaluate(state, iterations > 0)
     cost = (residuals * residuals).sum(1)
-    damping = torch.full((residuals.shape[0], 1), initial_damping)
-    eye = torch.eye(jac.shape[2])
-    for _ in range(iterations):
+    damping = torch.full((residuals.shape[0], 1, 1), initial_damping)
+    for it in range(iterations):
         jt = jac.transpose(1, 2)
         hessian = jt @ jac
-        diag = torch.diagonal(hessian, dim1=1, dim2=2)
-        hessian = hessian + damping[..., None] * (torch.diag_embed(diag) + eye)
+        # Marquardt's scaling plus a unit floor: H + damping (diag(H) + I)
+        hessian.diagonal(dim1=1, dim2=2).mul_(1.0 + damping[..., 0]).add_(damping[..., 0])
         step = torch.linalg.solve(hessian, -(jt @ residuals[..., None]))[..., 0]
         candidate = tuple(apply(state, step))
-        cand_res, cand_jac, cand_extras = evaluate(candidate)
+        last = it == iterations - 1
+        cand_res, cand_jac, cand_extras = evaluate(candidate, not last)
         cand_cost = (cand_res * cand_res).sum(1)
         better = cand_cost < cost
         state = tuple(pick(better, new, old) for new, old in zip(candidate, state))
-        residuals, jac = pick(better, cand_res, residuals), pick(better, cand_jac, jac)
-        cost = pick(better, cand_cost, cost)
+        residuals, cost = pick(better, cand_res, residuals), pick(better, cand_cost, cost)
         extras = tuple(pick(better, new, old) for new, old in zip(cand_extras, extras))
-        damping = torch.where(better[:, None], damping * 0.3, damping * 10.0).clamp(1e-7, 1e4)
+        if not last:
+            jac = pick(better, cand_jac, jac)
+            damping = torch.where(better[:, None, None], damping * 0.3, damping * 10.0).clamp(1e-7, 1e4)
     return state, residuals, extras
