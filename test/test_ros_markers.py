@@ -11,7 +11,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from muc_ros.ros.markers import plain_marker_array
 from muc_ros.viz.cdr import marker_array_cdr
-from muc_ros.viz.markers import REGION_COLORS, TRIANGLE_LIST, MarkerSpec, body_markers, mesh_markers, skeleton_marker
+from muc_ros.viz.markers import (REGION_COLORS, TRIANGLE_LIST, MarkerSpec, MeshLayout, body_markers, mesh_markers,
+                                 skeleton_marker)
 
 FULL_FACES = 20_908
 FULL_VERTICES = 10_475
@@ -50,8 +51,8 @@ def assert_same_marker(a: Marker, b: Marker) -> None:
 @pytest.mark.parametrize("num_faces, stride", [(40, 1), (41, 3), (0, 1)])
 def test_fast_path_deserialises_to_the_plain_message(num_faces, stride):
     vertices, faces, joints, parents, region = random_body(30, num_faces)
-    specs = body_markers(vertices, faces, joints, "cam2_optical", 1_700_000_123_456_789, parents=parents,
-                         vertex_region=region, face_stride=stride)
+    specs = body_markers(vertices, MeshLayout.of(faces, len(vertices), region, stride), joints, "cam2_optical",
+                         1_700_000_123_456_789, parents=parents)
     rng = np.random.default_rng(num_faces)  # and a marker with a colour per point, which Marker allows
     points = rng.normal(size=(6, 3))
     specs.append(MarkerSpec(ns="extra", id=9, type=TRIANGLE_LIST, frame_id="f", stamp_ns=3, scale=(1.0, 1.0, 1.0),
@@ -65,13 +66,13 @@ def test_fast_path_deserialises_to_the_plain_message(num_faces, stride):
 
 def test_full_mesh_fast_path_matches_and_is_fast():
     vertices, faces, joints, parents, region = random_body(FULL_VERTICES, FULL_FACES, seed=1)
-    build = lambda: marker_array_cdr(body_markers(vertices, faces, joints, "cam0", 5, parents=parents,
-                                                  vertex_region=region))
+    layout = MeshLayout.of(faces, len(vertices), region)
+    build = lambda: marker_array_cdr(body_markers(vertices, layout, joints, "cam0", 5, parents=parents))
     build()
     t0 = time.perf_counter()
     cdr = build()
     fast_ms = (time.perf_counter() - t0) * 1e3
-    plain = plain_marker_array(body_markers(vertices, faces, joints, "cam0", 5, parents=parents, vertex_region=region))
+    plain = plain_marker_array(body_markers(vertices, layout, joints, "cam0", 5, parents=parents))
     # same payload as rclpy's own serialisation (padding bytes aside, which rclpy leaves unset)
     assert len(cdr) == len(serialize_message(plain))
     plain = received(plain)
@@ -86,17 +87,21 @@ def test_full_mesh_fast_path_matches_and_is_fast():
 def test_triangle_lists_one_per_region_in_its_colour():
     vertices = np.arange(15, dtype=np.float32).reshape(5, 3)
     faces = np.array([[0, 1, 2], [2, 3, 0], [3, 4, 0], [0, 4, 1]])
-    markers = mesh_markers(vertices, faces, "f", 0, vertex_region=np.array([0, 1, 2, 3, 0]))
+    markers = mesh_markers(vertices, MeshLayout.of(faces, 5, np.array([0, 1, 2, 3, 0])), "f", 0)
     assert [m.id for m in markers] == [0, 4, 5]  # body, right hand, face: the regions of the first corners
     assert all(m.type == Marker.TRIANGLE_LIST and m.scale == (1.0, 1.0, 1.0) and len(m.colors) == 0 for m in markers)
     np.testing.assert_array_equal(markers[0].points, vertices[[0, 1, 2, 0, 4, 1]])
     np.testing.assert_array_equal(markers[1].points, vertices[[2, 3, 0]])
     np.testing.assert_array_equal(markers[2].points, vertices[[3, 4, 0]])
     assert [m.color for m in markers] == [tuple(REGION_COLORS[r].tolist()) for r in (0, 2, 3)]
-    (whole,) = mesh_markers(vertices, faces, "f", 0, face_stride=2)
+    (whole,) = mesh_markers(vertices, MeshLayout.of(faces, 5, face_stride=2), "f", 0)
     np.testing.assert_array_equal(whole.points, vertices[[0, 1, 2, 3, 4, 0]])
     with pytest.raises(ValueError, match="faces index"):
-        mesh_markers(vertices, np.array([[0, 1, 9]]), "f", 0)
+        MeshLayout.of(np.array([[0, 1, 9]]), 5)
+    with pytest.raises(ValueError, match="face_stride"):
+        MeshLayout.of(faces, 5, face_stride=0)
+    with pytest.raises(ValueError, match="vertices: got 4, the mesh layout has 5"):
+        mesh_markers(vertices[:4], MeshLayout.of(faces, 5), "f", 0)
 
 
 def test_skeleton_is_one_line_per_bone():

@@ -27,8 +27,9 @@ AREAS = {
     "markers": "muc_ros.ros.bench_markers",  # plain rclpy messages are its baseline
     "latency": "muc_ros.bench.latency",
     "replay": "muc_ros.bench.replay",
-    "encoders": "muc_ros.bench.encoders",
     "landmarks": "muc_ros.bench.landmarks",
+    # last: its 2-thread SMPLer-X passes leave the process slower for the 1-thread areas after it
+    "encoders": "muc_ros.bench.encoders",
 }
 
 

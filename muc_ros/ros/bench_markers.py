@@ -13,7 +13,7 @@ import numpy as np
 
 from muc_ros.bench import BenchRow, time_ms
 from muc_ros.viz.cdr import marker_array_cdr
-from muc_ros.viz.markers import body_markers
+from muc_ros.viz.markers import MeshLayout, body_markers
 
 NUM_VERTICES, NUM_FACES, NUM_JOINTS = 10_475, 20_908, 127
 
@@ -31,9 +31,10 @@ def run(quick: bool) -> List[BenchRow]:
     from muc_ros.ros.markers import plain_marker_array
 
     vertices, faces, joints, parents, region = _body()
+    layout = MeshLayout.of(faces, len(vertices), region)  # made once per mesh, as the fusion node does
 
     def specs():
-        return body_markers(vertices, faces, joints, "cam0_optical_frame", 1, parents=parents, vertex_region=region)
+        return body_markers(vertices, layout, joints, "cam0_optical_frame", 1, parents=parents)
 
     fast = time_ms(lambda: marker_array_cdr(specs()), repeats=5 if quick else 30)
     plain = time_ms(lambda: serialize_message(plain_marker_array(specs())), repeats=2 if quick else 5, warmup=1)

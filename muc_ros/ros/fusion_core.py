@@ -22,7 +22,7 @@ from muc_ros.ros.diagnostics import NodeStats, StatusReport
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
 from muc_ros.types import BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.viz.cdr import marker_array_cdr
-from muc_ros.viz.markers import body_markers
+from muc_ros.viz.markers import MeshLayout, body_markers
 
 NS_PER_S = 1_000_000_000
 
@@ -145,6 +145,7 @@ class FusionCore:
         self._periods = {"mesh": settings.mesh_period_ns, "marker": settings.marker_period_ns}
         self._last_out: Dict[str, int] = {}
         self._topology: Tuple[Optional[np.ndarray], str] = (None, "")
+        self._layout: Tuple[Optional[np.ndarray], Optional[MeshLayout]] = (None, None)
         self.batch_size = batch_size
         self.emit_clock = emit_clock
         self._clock_ns = 0  # the clock of the latest on_view / tick: when a set completes
@@ -290,9 +291,8 @@ class FusionCore:
                                     topology_id=self._topology_id(vertices, out.faces),
                                     vertices=np.asarray(vertices, np.float32), faces=np.asarray(out.faces, np.uint32)))
         if self._due("marker", stamp):
-            self.sink.markers(functools.partial(
-                _markers_cdr, vertices, out.faces, joints, body.frame_id, stamp, self.parents, self.vertex_region,
-                self.settings.marker_face_stride))
+            self.sink.markers(functools.partial(_markers_cdr, vertices, self._mesh_layout(out.faces, len(vertices)),
+                                                joints, body.frame_id, stamp, self.parents))
 
     def _due(self, output: str, stamp: int) -> bool:
         """Rate limit on the set stamps, so a bag replayed at any speed gives the same output.
@@ -305,6 +305,13 @@ class FusionCore:
             return False
         self._last_out[output] = stamp
         return True
+
+    def _mesh_layout(self, faces: np.ndarray, num_vertices: int) -> MeshLayout:
+        """The markers' per-region corner ids, made again only when the face array changes."""
+        if self._layout[0] is not faces:
+            self._layout = (faces, MeshLayout.of(faces, num_vertices, self.vertex_region,
+                                                 self.settings.marker_face_stride))
+        return self._layout[1]
 
     def _topology_id(self, vertices: np.ndarray, faces: np.ndarray) -> str:
         if self._topology[0] is not faces:
@@ -320,11 +327,10 @@ class FusionCore:
         return statuses
 
 
-def _markers_cdr(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, frame_id: str, stamp_ns: int,
-                 parents: np.ndarray, vertex_region: np.ndarray, face_stride: int) -> bytes:
+def _markers_cdr(vertices: np.ndarray, layout: MeshLayout, joints: np.ndarray, frame_id: str, stamp_ns: int,
+                 parents: Optional[np.ndarray]) -> bytes:
     """The body's MarkerArray (mesh per region, joints, skeleton) as CDR bytes."""
-    return marker_array_cdr(body_markers(vertices, faces, joints, frame_id, stamp_ns, parents=parents,
-                                         vertex_region=vertex_region, face_stride=face_stride))
+    return marker_array_cdr(body_markers(vertices, layout, joints, frame_id, stamp_ns, parents=parents))
 
 
 def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:

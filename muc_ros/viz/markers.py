@@ -7,7 +7,7 @@ serialises a list of them as a MarkerArray without building one Python object pe
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -55,31 +55,49 @@ MESH_ID, JOINTS_ID, BONES_ID = 0, 1, 2
 _REGION_IDS = (MESH_ID, 3, 4, 5)
 
 
-def mesh_markers(vertices: np.ndarray, faces: np.ndarray, frame_id: str, stamp_ns: int,
-                 vertex_region: Optional[np.ndarray] = None, face_stride: int = 1, ns: str = "body") -> List[MarkerSpec]:
-    """One single-coloured TRIANGLE_LIST per body region present: vertices (V, 3) metres, faces (F, 3)
-    indices, every face_stride-th face.
+@dataclass(frozen=True)
+class MeshLayout:
+    """The constant part of a body's mesh markers: per region present, its marker id, colour and the
+    corner vertex ids of its faces (3 per face). Build it once per mesh (`of`), reuse it every frame."""
 
-    vertex_region (V,) ints (REGION_COLORS rows) puts each face in the region of its first corner and
-    colours it with the marker colour; None: one marker, all body colour. Per-marker colours instead of
-    per-corner ones keep the message at 24 bytes a corner instead of 40 (1.5 MB for the full mesh).
-    """
-    if face_stride < 1:
-        raise ValueError(f"face_stride: got {face_stride}, expected >= 1")
+    num_vertices: int
+    ids: Tuple[int, ...]
+    colors: Tuple[Tuple[float, float, float, float], ...]
+    corners: Tuple[np.ndarray, ...]
+
+    @classmethod
+    def of(cls, faces: np.ndarray, num_vertices: int, vertex_region: Optional[np.ndarray] = None,
+           face_stride: int = 1) -> "MeshLayout":
+        """faces (F, 3) vertex ids, every face_stride-th drawn. vertex_region (V,) ints (REGION_COLORS
+        rows) puts each face in the region of its first corner; None: one marker, all body colour."""
+        if face_stride < 1:
+            raise ValueError(f"face_stride: got {face_stride}, expected >= 1")
+        faces = np.asarray(faces, np.int64).reshape(-1, 3)[::face_stride]
+        if faces.size and (faces.min() < 0 or faces.max() >= num_vertices):
+            raise ValueError(f"faces index vertices 0..{faces.max()}, but there are {num_vertices} vertices")
+        if vertex_region is None:
+            face_region = np.zeros(len(faces), np.int64)
+        else:
+            region = np.clip(np.asarray(vertex_region, np.int64).reshape(-1), 0, len(REGION_COLORS) - 1)
+            face_region = region[faces[:, 0]]
+        present = np.unique(face_region).tolist() if len(faces) else [0]
+        return cls(num_vertices=int(num_vertices), ids=tuple(_REGION_IDS[r] for r in present),
+                   colors=tuple(tuple(REGION_COLORS[r].tolist()) for r in present),
+                   corners=tuple(np.ascontiguousarray(faces[face_region == r].reshape(-1)) for r in present))
+
+
+def mesh_markers(vertices: np.ndarray, layout: MeshLayout, frame_id: str, stamp_ns: int,
+                 ns: str = "body") -> List[MarkerSpec]:
+    """One single-coloured TRIANGLE_LIST per region of `layout`: vertices (V, 3) metres.
+
+    Per-marker colours instead of per-corner ones keep the message at 24 bytes a corner instead of 40
+    (1.5 MB for the full mesh)."""
     vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
-    faces = np.asarray(faces, np.int64).reshape(-1, 3)[::face_stride]
-    if faces.size and (faces.min() < 0 or faces.max() >= len(vertices)):
-        raise ValueError(f"faces index vertices 0..{faces.max()}, but there are {len(vertices)} vertices")
-    if vertex_region is None:
-        face_region = np.zeros(len(faces), np.int64)
-    else:
-        region = np.clip(np.asarray(vertex_region, np.int64).reshape(-1), 0, len(REGION_COLORS) - 1)
-        face_region = region[faces[:, 0]]
-    present = np.unique(face_region) if len(faces) else np.zeros(1, np.int64)
-    return [MarkerSpec(ns=ns, id=_REGION_IDS[r], type=TRIANGLE_LIST, frame_id=frame_id, stamp_ns=stamp_ns,
-                       scale=(1.0, 1.0, 1.0), color=tuple(REGION_COLORS[r].tolist()),
-                       points=vertices[faces[face_region == r].reshape(-1)])
-            for r in present.tolist()]
+    if len(vertices) != layout.num_vertices:
+        raise ValueError(f"vertices: got {len(vertices)}, the mesh layout has {layout.num_vertices}")
+    return [MarkerSpec(ns=ns, id=marker_id, type=TRIANGLE_LIST, frame_id=frame_id, stamp_ns=stamp_ns,
+                       scale=(1.0, 1.0, 1.0), color=color, points=np.take(vertices, corners, axis=0))
+            for marker_id, color, corners in zip(layout.ids, layout.colors, layout.corners)]
 
 
 def joints_marker(joints: np.ndarray, frame_id: str, stamp_ns: int, diameter: float = 0.03,
@@ -103,18 +121,16 @@ def skeleton_marker(joints: np.ndarray, parents: np.ndarray, frame_id: str, stam
                       color=BONE_COLOR, points=joints[pairs])
 
 
-def body_markers(vertices: np.ndarray, faces: np.ndarray, joints: np.ndarray, frame_id: str, stamp_ns: int,
-                 parents: Optional[np.ndarray] = None, vertex_region: Optional[np.ndarray] = None,
-                 face_stride: int = 1) -> List[MarkerSpec]:
-    """Mesh (one marker per region), joint spheres and (when parents are known) skeleton of one body.
+def body_markers(vertices: np.ndarray, layout: MeshLayout, joints: np.ndarray, frame_id: str, stamp_ns: int,
+                 parents: Optional[np.ndarray] = None) -> List[MarkerSpec]:
+    """Mesh (one marker per region of `layout`), joint spheres and (when parents are known) skeleton.
 
-    joints (J, 3): the first len(parents) rows are the kinematic-tree joints; spheres are drawn for
-    those (all J when parents is None).
+    vertices (V, 3) metres; joints (J, 3): the first len(parents) rows are the kinematic-tree joints;
+    spheres are drawn for those (all J when parents is None).
     """
     joints = np.asarray(joints, np.float64).reshape(-1, 3)
     tree = joints if parents is None else joints[: len(parents)]
-    markers = [*mesh_markers(vertices, faces, frame_id, stamp_ns, vertex_region, face_stride),
-               joints_marker(tree, frame_id, stamp_ns)]
+    markers = [*mesh_markers(vertices, layout, frame_id, stamp_ns), joints_marker(tree, frame_id, stamp_ns)]
     if parents is not None:
         markers.append(skeleton_marker(tree, parents, frame_id, stamp_ns))
     return markers
