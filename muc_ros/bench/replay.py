@@ -61,19 +61,26 @@ def _rows(quick: bool, threads: int) -> List[BenchRow]:
         write_sim_bag(bag, num_cameras=CAMERAS, seconds=seconds, fps=FPS, seed=0, images=False, body_model=body_model)
         replay_bag(bag, Path(tmp) / "warmup.mcap", pipeline=pipeline, params=dict(FUSED_ONLY))
         default = f"mesh 15 Hz, markers 10 Hz, batches of {REPLAY_BATCH}"
-        for case, params, batch, workers in (
-                (f"replay, default outputs (body, {default}), {REPLAY_WORKERS} fusion workers", {}, REPLAY_BATCH,
-                 REPLAY_WORKERS),
-                (f"replay, default outputs (body, {default}), 1 fusion worker", {}, REPLAY_BATCH, 1),
-                (f"replay, fused_body only (mesh_rate = marker_rate = 0), {REPLAY_WORKERS} fusion workers", FUSED_ONLY,
-                 REPLAY_BATCH, REPLAY_WORKERS),
-                ("replay, fused_body only, one set at a time (batch_size 1, as the live node)", FUSED_ONLY, 1, 1)):
-            t0 = time.perf_counter()
-            result = replay_bag(bag, Path(tmp) / f"out{len(rows)}.mcap", pipeline=pipeline, params=dict(params),
-                                batch_size=batch, workers=workers)
-            wall = time.perf_counter() - t0
+        cases = (
+            (f"replay, default outputs (body, {default}), {REPLAY_WORKERS} fusion workers", {}, REPLAY_BATCH,
+             REPLAY_WORKERS),
+            (f"replay, default outputs (body, {default}), 1 fusion worker", {}, REPLAY_BATCH, 1),
+            (f"replay, fused_body only (mesh_rate = marker_rate = 0), {REPLAY_WORKERS} fusion workers", FUSED_ONLY,
+             REPLAY_BATCH, REPLAY_WORKERS),
+            ("replay, fused_body only, one set at a time (batch_size 1, as the live node)", FUSED_ONLY, 1, 1))
+        # best of `rounds`, the cases interleaved: on a shared machine noise only ever adds time
+        rounds = 2 if quick else 3
+        best = [float("inf")] * len(cases)
+        for r in range(rounds):
+            for i, (_, params, batch, workers) in enumerate(cases):
+                t0 = time.perf_counter()
+                result = replay_bag(bag, Path(tmp) / f"out{r}_{i}.mcap", pipeline=pipeline, params=dict(params),
+                                    batch_size=batch, workers=workers)
+                best[i] = min(best[i], time.perf_counter() - t0)
+        for (case, *_), wall in zip(cases, best):
             rows.append(BenchRow("replay", case, wall, "s", baseline=result.bag_s, baseline_name="real time",
-                                 target=TARGET, note=f"{note}; {result.fused} sets; whole replay_bag call"))
+                                 target=TARGET, note=f"{note}; {result.fused} sets; whole replay_bag call, "
+                                                     f"best of {rounds}"))
         with BagReader(bag) as reader:
             sets = defaultdict(list)
             for m in reader.messages([f"/cam{i}/view_estimate" for i in range(CAMERAS)]):
