@@ -256,6 +256,26 @@ def test_cli_prints_speed_and_metrics(tmp_path, views_bag, capsys):
     assert "none.mcap: no such file or directory; no output written" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("option", ["--threads", "--workers"])
+def test_cli_refuses_a_thread_count_below_one(tmp_path, views_bag, capsys, option):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["replay", str(views_bag), "--out", str(tmp_path / "o.mcap"), option, "0"])
+    assert exit_info.value.code == 2
+    assert f"argument {option}: got '0', expected an integer >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_cli_with_one_worker_writes_what_two_write(tmp_path, views_bag):
+    for workers in ("1", "2"):
+        assert main(["replay", str(views_bag), "--out", str(tmp_path / f"w{workers}.mcap"), "--workers", workers,
+                     "--quiet"]) == 0
+    one, two = (_decoded(tmp_path / f"w{w}.mcap", "/fused_body") for w in ("1", "2"))
+    assert [C.fused_from_msg(m).stamp_ns for m in one] == [C.fused_from_msg(m).stamp_ns for m in two]
+    for a, b in zip(one, two):
+        np.testing.assert_allclose(C.fused_from_msg(a).params.body_pose, C.fused_from_msg(b).params.body_pose,
+                                   atol=1e-6)
+
+
 def test_offline_replay_does_not_load_rclpy():
     code = "import sys, muc_ros.bag.replay, muc_ros.bag.sim_bag, muc_ros.bag.info; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
