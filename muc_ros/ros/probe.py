@@ -20,6 +20,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, TextIO
@@ -136,15 +137,24 @@ def run_record(args: argparse.Namespace, out: TextIO) -> None:
              camera_ids=list(msg.camera_ids), view_stamps_ns=[convert.stamp_to_ns(s) for s in msg.view_stamps],
              receive_ns=time.time_ns())
 
+    heard_node = threading.Event()
+
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.hardware_id == args.node:
+                heard_node.set()
                 _log(out, diagnostics=status.name, level=status.level[0], message=status.message,
                      values={kv.key: kv.value for kv in status.values})
 
-    node.create_subscription(FusedBodyMsg, args.topic, on_body, QoSProfile(depth=100))
+    bodies = node.create_subscription(FusedBodyMsg, args.topic, on_body, QoSProfile(depth=100))
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=10))
-    print("recorder up", flush=True)
+    # "up" only once the node's writers know this reader: its publisher is matched here, and one of its
+    # diagnostics has arrived since (discovery runs both ways; bodies sent before that would be lost)
+    deadline = time.monotonic() + args.wait_for_publisher
+    while time.monotonic() < deadline and not (bodies.get_publisher_count() >= 1 and heard_node.is_set()):
+        rclpy.spin_once(node, timeout_sec=0.05)
+    matched = bodies.get_publisher_count() >= 1 and heard_node.is_set()
+    print("recorder up" if matched else f"recorder up (unmatched after {args.wait_for_publisher:g} s)", flush=True)
     rclpy.spin(node)
 
 
@@ -165,6 +175,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     r.add_argument("--topic", default="fused_body")
     r.add_argument("--node", default="/fusion_node", help="hardware_id of the diagnostics to keep (the node's "
                    "fully qualified name)")
+    r.add_argument("--wait-for-publisher", type=float, default=30.0, help="seconds to wait for the node's "
+                   "fused body publisher and first diagnostics before recording anyway (default: %(default)s)")
     for p in (v, r):
         p.add_argument("--log", required=True, help="JSON-lines output file")
     args, ros_args = parser.parse_known_args(argv)
