@@ -322,3 +322,42 @@ def test_bag_without_messages(tmp_path):
     with BagReader(tmp_path / "empty") as r:
         assert r.message_count == 0 and r.duration_ns == 0 and list(r.messages()) == []
         assert [t.count for t in r.topics] == [0]
+
+
+def test_chunks_are_zstd_level_1_as_rosbag2_writes_them_and_other_mcap_writers_keep_their_level(tmp_path):
+    import zstandard
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import Writer as McapWriter
+
+    from muc_ros.bag.zstd_level import ROSBAG2_ZSTD_LEVEL
+
+    path = tmp_path / "views.mcap"
+    with BagWriter(path) as writer:
+        writer.add_topic(VIEW_TOPIC, "muc_msgs/msg/ViewEstimate")
+        for i in range(1200):  # several 1 MB chunks
+            writer.write_msg(VIEW_TOPIC, 1_000_000_000 + i, C.view_to_msg(_view(i)))
+    plain = tmp_path / "plain.mcap"
+    with open(plain, "wb") as f:  # an mcap Writer of the user's, outside BagWriter, in the same process
+        other = McapWriter(f)
+        other.start()
+        channel = other.register_channel("/x", "raw", 0)
+        for i in range(200):
+            other.add_message(channel, i, np.full(2048, i % 7, np.float64).tobytes() + bytes(range(256)) * 8, i)
+        other.finish()
+
+    def chunks(p):
+        with open(p, "rb") as f:
+            return [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+
+    ours, theirs = chunks(path), chunks(plain)
+    assert len(ours) >= 2 and all(c.compression == "zstd" for c in ours + theirs)
+    for chunk in ours:
+        raw = zstandard.ZstdDecompressor().decompress(chunk.data)
+        assert chunk.data == zstandard.ZstdCompressor(level=ROSBAG2_ZSTD_LEVEL).compress(raw)
+        assert chunk.data != zstandard.compress(raw)  # level 3, the mcap library's
+    for chunk in theirs:
+        assert chunk.data == zstandard.compress(zstandard.ZstdDecompressor().decompress(chunk.data))
+    with BagReader(path) as reader:
+        assert [C.view_from_msg(reader.deserialize(m)).stamp_ns for m in reader.messages([VIEW_TOPIC])][-1] \
+            == _view(1199).stamp_ns

@@ -27,6 +27,7 @@ from rosbags.typesys.store import Typestore
 
 from muc_ros import __version__
 from muc_ros.bag.typestore import UnknownMessageType, ensure_type, message_definition, muc_typestore
+from muc_ros.bag.zstd_level import ROSBAG2_ZSTD_LEVEL, compression_level
 
 _INFINITE = QosTime(sec=2147483647, nsec=4294967295)
 
@@ -196,9 +197,9 @@ class BagWriter:
 
     The file is what rosbag2's MCAP storage writes: profile 'ros2', schemas `ros2msg` with the full
     concatenated definition (nested types included), channels with `offered_qos_profiles` and
-    `topic_type_hash` (RIHS01) metadata, zstd chunks with CRCs (so damage is detected on reading),
-    and a 'rosbag2' metadata record. Use as a context manager: a clean exit renames the temporary
-    output into place, an exception removes it.
+    `topic_type_hash` (RIHS01) metadata, zstd chunks at level 1 (as rosbag2 writes them) with CRCs
+    (so damage is detected on reading), and a 'rosbag2' metadata record. Use as a context manager:
+    a clean exit renames the temporary output into place, an exception removes it.
     """
 
     def __init__(self, path: os.PathLike | str, store: Optional[Typestore] = None, overwrite: bool = False,
@@ -263,8 +264,9 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {topic} was not added before writing")
         t = int(log_time_ns)
         try:
-            self._mcap.add_message(channel_id=out.channel, log_time=t, publish_time=t, sequence=out.count,
-                                   data=bytes(data))
+            with compression_level(ROSBAG2_ZSTD_LEVEL):  # a full chunk is compressed inside add_message
+                self._mcap.add_message(channel_id=out.channel, log_time=t, publish_time=t, sequence=out.count,
+                                       data=bytes(data))
         except OSError as exc:
             raise BagError(f"{self.path}: writing failed: {_describe(exc)}") from None
         out.count += 1
@@ -282,7 +284,8 @@ class BagWriter:
             if exc_type is None:
                 info = self._metadata()
                 mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False)})
-                mcap.finish()
+                with compression_level(ROSBAG2_ZSTD_LEVEL):
+                    mcap.finish()
                 stream.close()
                 if not self.single_file:
                     (self._tmp_root / "metadata.yaml").write_text(

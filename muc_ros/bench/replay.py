@@ -6,7 +6,8 @@ multiple of real time (target >= 5x). Replay fuses the synchronised sets in batc
 measured alongside: the same with one fusion worker, replay with mesh and markers off
 (mesh_rate = marker_rate = 0), replay one set at a time as the live node fuses (batch_size 1),
 and, on the same synchronised sets without bag, synchroniser or outputs, the fusion pipeline alone
-batched (FusionPipeline.fuse_many) and one set at a time (fuse), which bound what replay can reach.
+batched (FusionPipeline.fuse_many) and one set at a time (fuse), on one thread: what one fusion
+worker can reach.
 """
 
 from __future__ import annotations
@@ -91,9 +92,9 @@ def _rows(quick: bool, threads: int) -> List[BenchRow]:
         t0 = time.perf_counter()
         for i in range(0, len(ordered), REPLAY_BATCH):
             pipeline.fuse_many(ordered[i:i + REPLAY_BATCH])
-        rows.append(BenchRow("replay", f"FusionPipeline.fuse_many alone, batches of {REPLAY_BATCH}, same sets "
-                             "(the ceiling)", time.perf_counter() - t0, "s", baseline=bag_s, baseline_name="real time",
-                             target=TARGET, note=f"{note}; {len(sets)} sets"))
+        rows.append(BenchRow("replay", f"FusionPipeline.fuse_many alone, batches of {REPLAY_BATCH}, same sets, one "
+                             "thread (what one fusion worker can reach)", time.perf_counter() - t0, "s", baseline=bag_s,
+                             baseline_name="real time", target=TARGET, note=f"{note}; {len(sets)} sets"))
         t0 = time.perf_counter()
         for views, reference, stamp in ordered:
             pipeline.fuse(views, reference, stamp)
