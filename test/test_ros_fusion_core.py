@@ -238,8 +238,8 @@ def test_batched_core_emits_what_the_live_core_emits_in_the_same_order(workers):
         core.flush()  # nothing left: a no-op
         _, output, _ = core.report(S + 60 * 33_333_333 + 2 * S)
         outputs[batch] = sink, clocks, {k: output.values[k] for k in ("sets_fused", "partial_sets")}
-        if batch > 1:
-            assert sorted(pipe.batches) == [4] + [8] * 7
+        if batch > 1:  # the last 4 sets are split over the workers: none fuses them alone while others idle
+            assert sorted(pipe.batches) == ([4] if workers == 1 else [2, 2]) + [8] * 7
     (live, live_clocks, live_counts), (batched, batched_clocks, batched_counts) = outputs[1], outputs[8]
     assert len(batched.bodies) == 60 and batched_counts == live_counts == {"sets_fused": "60", "partial_sets": "30"}
     assert batched_clocks == live_clocks  # each set's outputs at the clock its set was completed

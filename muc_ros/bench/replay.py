@@ -52,7 +52,7 @@ def _rows(quick: bool, threads: int) -> List[BenchRow]:
     from muc_ros.bag.sim_bag import write_sim_bag
     from muc_ros.body import load_body_model
 
-    seconds = 3.0 if quick else 10.0  # a 1 s bag is mostly start-up and the last, lone batch
+    seconds = 10.0  # a short bag is mostly start-up and the last batches (3 s: ~20 % slower per set)
     body_model = load_body_model()
     pipeline = _pipeline(body_model)
     note = f"{CAMERAS} cams x {FPS:g} Hz, {seconds:g} s bag, mode {pipeline.mode}, torch threads {threads}"

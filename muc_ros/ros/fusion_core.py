@@ -206,14 +206,18 @@ class FusionCore:
         """Fuse the sets queued for a batch (batch_size > 1; nothing to do otherwise) and emit them.
 
         With fusion workers the batch starts on a worker; wait=False emits only the batches done by
-        then (at most fusion_workers stay running), wait=True all of them (the end of a replay)."""
+        then (at most fusion_workers stay running), wait=True all of them (the end of a replay: the
+        last sets are split over the workers, so no core idles while one fuses them alone)."""
         queue, self._queue = self._queue, []
         if queue:
             sets, prepared = [done for done, _ in queue], [p for _, p in queue]
             if self._workers is None:
                 self._emit_batch(sets, lambda: self.pipeline.fuse_prepared(prepared))
             else:
-                self._running.append((sets, self._workers.submit(self.pipeline.fuse_prepared, prepared)))
+                size = -(-len(queue) // (self._fusion_workers if wait else 1))
+                for i in range(0, len(queue), size):
+                    part = prepared[i:i + size]
+                    self._running.append((sets[i:i + size], self._workers.submit(self.pipeline.fuse_prepared, part)))
         while self._running and (wait or len(self._running) >= self._fusion_workers or self._running[0][1].done()):
             sets, future = self._running.popleft()
             self._emit_batch(sets, future.result)
