@@ -34,7 +34,6 @@ def test_view_estimate_crosses_processes(ros_domain_env):
     assert "camera_id=cam0 stamp=42 tokens=[2, 3] betas0=0.50 encoder=talker" in result.stdout
 
 
-def test_other_domain_receives_nothing(ros_domain_env):
-    other = dict(ros_domain_env, ROS_DOMAIN_ID=str((int(ros_domain_env["ROS_DOMAIN_ID"]) + 50) % 232))
-    result = _exchange(ros_domain_env, other, timeout_s=3.0)
+def test_other_domain_receives_nothing(ros_domain_env, other_ros_domain_env):
+    result = _exchange(ros_domain_env, other_ros_domain_env, timeout_s=3.0)
     assert result.returncode == 3, f"a listener in another ROS domain received a message:\n{result.stdout}"

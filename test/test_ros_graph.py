@@ -78,8 +78,9 @@ def received_sets(bodies: List[dict]) -> List[Dict[str, int]]:
     return [dict(zip(b["camera_ids"], b["view_stamps_ns"])) for b in bodies if "camera_ids" in b]
 
 
-def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothing(tmp_path, ros_domain_env):
-    other_env = dict(ros_domain_env, ROS_DOMAIN_ID=str((int(ros_domain_env["ROS_DOMAIN_ID"]) + 50) % 232))
+def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothing(tmp_path, ros_domain_env,
+                                                                                   other_ros_domain_env):
+    other_env = other_ros_domain_env
     # max_wait far beyond any stall of a process on this 2-core machine: a stalled fusion node would
     # otherwise fuse the views it has taken so far as a partial set, which depends on timing, not stamps
     with ProcessGroup(tmp_path) as g:

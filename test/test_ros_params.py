@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -110,9 +109,8 @@ def test_bringup_refuses_a_config_without_fusion(tmp_path):
     ("encoder_node", ["-p", "camera_id:=cam0", "-p", "backend:=magic"], "backend"),
     ("encoder_node", ["-p", "camera_id:=cam0", "-p", "box_source:=topic"], "box_source"),
 ])
-def test_node_with_invalid_parameter_exits_non_zero_naming_it(node, args, word):
-    env = {**os.environ, "ROS_DOMAIN_ID": "171", "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+def test_node_with_invalid_parameter_exits_non_zero_naming_it(node, args, word, ros_domain_env):
     proc = subprocess.run([sys.executable, "-m", f"muc_ros.ros.{node}", "--ros-args", *args],
-                          capture_output=True, text=True, timeout=60, env=env)
+                          capture_output=True, text=True, timeout=60, env=ros_domain_env)
     assert proc.returncode == 2, proc.stderr
     assert word in proc.stderr and "allowed" in proc.stderr
