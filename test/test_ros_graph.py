@@ -6,6 +6,7 @@ Each test has a ROS domain of its own (conftest.ros_domain_env) and kills every 
 from __future__ import annotations
 
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -170,4 +171,8 @@ def test_bringup_starts_every_node_and_stops_cleanly_on_sigterm(tmp_path, ros_do
         for cam in CAMS:
             assert f"camera '{cam}': encoder 'simulated'" in g.output("run")
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(30) == 0, g.output("run")
+        try:
+            code = proc.wait(30)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"muc-ros run still running 30 s after SIGTERM:\n{g.output('run')}")
+        assert code == 0, g.output("run")
