@@ -148,13 +148,15 @@ def run_record(args: argparse.Namespace, out: TextIO) -> None:
 
     bodies = node.create_subscription(FusedBodyMsg, args.topic, on_body, QoSProfile(depth=100))
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, QoSProfile(depth=10))
-    # "up" only once the node's writers know this reader: its publisher is matched here, and one of its
-    # diagnostics has arrived since (discovery runs both ways; bodies sent before that would be lost)
+    # "up" only once discovery has run both ways: the node's publisher is matched here, and one of its
+    # diagnostics has arrived (its writers know this process's readers); bodies sent before would be lost
+    def matched() -> bool:
+        return bodies.get_publisher_count() >= 1 and heard_node.is_set()
+
     deadline = time.monotonic() + args.wait_for_publisher
-    while time.monotonic() < deadline and not (bodies.get_publisher_count() >= 1 and heard_node.is_set()):
+    while time.monotonic() < deadline and not matched():
         rclpy.spin_once(node, timeout_sec=0.05)
-    matched = bodies.get_publisher_count() >= 1 and heard_node.is_set()
-    print("recorder up" if matched else f"recorder up (unmatched after {args.wait_for_publisher:g} s)", flush=True)
+    print("recorder up" if matched() else f"recorder up (unmatched after {args.wait_for_publisher:g} s)", flush=True)
     rclpy.spin(node)
 
 
