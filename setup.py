@@ -45,7 +45,7 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "muc-ros = muc_ros.cli:main",
+            "muc-ros = muc_ros.cli.main:main",
             "encoder_node = muc_ros.ros.encoder_node:main",
             "fusion_node = muc_ros.ros.fusion_node:main",
         ],

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from muc_ros.encoder.base import EncoderBackend
-from muc_ros.types import FusedBody, ImageFrame, InvalidInput, SmplxParams, ViewEstimate, stack_params
+from muc_ros.geometry.types import FusedBody, ImageFrame, InvalidInput, SmplxParams, ViewEstimate, stack_params
 
 NUM_VERTICES = 8
 FACES = np.array([[0, 1, 2], [2, 3, 0], [4, 5, 6], [6, 7, 4], [0, 4, 7], [7, 3, 0]], np.int64)

@@ -10,7 +10,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from muc_ros.bag.info import describe_bag
 from muc_ros.bag.io import BagError, BagReader, BagWriter
-from muc_ros.cli import main
+from muc_ros.cli.main import main
 
 CUSTOM_DEF = "float64 value\nstring label\n"
 CUSTOM_HASH = "RIHS01_" + "ab" * 32

@@ -11,9 +11,9 @@ import pytest
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
-from muc_ros.bag.replay import replay_bag
-from muc_ros.bag.sim_bag import write_sim_bag
+from muc_ros.core.replay import replay_bag
 from muc_ros.ros.probe import ProcessGroup
+from muc_ros.sim.sim_bag import write_sim_bag
 
 pytestmark = pytest.mark.graph
 
@@ -59,11 +59,11 @@ def test_bag_play_into_live_node_equals_offline_replay(tmp_path, ros_domain_env,
 
     with ProcessGroup(tmp_path) as g:
         g.start("node", [sys.executable, "-m", "muc_ros.ros.fusion_node"] + _ros_args(params), ros_domain_env)
-        g.start("recorder", [sys.executable, "-m", "muc_ros.cli", "bag", "record", "/fused_body", "-o",
+        g.start("recorder", [sys.executable, "-m", "muc_ros.cli.main", "bag", "record", "/fused_body", "-o",
                              str(tmp_path / "live"), "--max-messages", str(len(offline))], ros_domain_env)
         # the recorder subscribes once it has seen the node's publisher: only then may the views flow
         g.wait_for("recorder", "recording /fused_body", 90)
-        player = subprocess.run([sys.executable, "-m", "muc_ros.cli", "bag", "play", str(bag), "--quiet",
+        player = subprocess.run([sys.executable, "-m", "muc_ros.cli.main", "bag", "play", str(bag), "--quiet",
                                  "--topics", *[f"/{c}/view_estimate" for c in CAMERAS],
                                  "--wait-for-subscribers", "60", "--delay", "1"],
                                 env=ros_domain_env, capture_output=True, text=True, timeout=120)

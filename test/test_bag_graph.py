@@ -13,11 +13,11 @@ import yaml
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader, BagWriter, make_qos
 from muc_ros.bag.typestore import muc_typestore
-from muc_ros.types import SmplxParams, ViewEstimate
+from muc_ros.geometry.types import SmplxParams, ViewEstimate
 
 pytestmark = pytest.mark.graph
 
-CLI = [sys.executable, "-m", "muc_ros.cli", "bag"]
+CLI = [sys.executable, "-m", "muc_ros.cli.main", "bag"]
 PERIOD_NS = 50_000_000
 START_NS = 1_767_225_600 * 1_000_000_000
 

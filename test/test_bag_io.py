@@ -15,9 +15,8 @@ from rosbags.typesys import Stores, get_typestore
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagError, BagReader, BagWriter, make_qos
-from muc_ros.bag.typestore import (SOURCE_MSG_DIR, UnknownMessageType, build_typestore, ensure_type,
-                                   muc_typestore)
-from muc_ros.types import BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.bag.typestore import SOURCE_MSG_DIR, UnknownMessageType, build_typestore, ensure_type, muc_typestore
+from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
 VIEW_TOPIC = "/cam0/view_estimate"
 GT_TOPIC = "/ground_truth"
@@ -224,7 +223,7 @@ def test_writer_failure_leaves_nothing_behind(tmp_path):
 
 
 def test_background_calls_keep_order_and_raise_the_first_error():
-    from muc_ros.bag.background import BackgroundCalls
+    from muc_ros.core.background import BackgroundCalls
 
     seen = []
     calls = BackgroundCalls(max_pending=2)

@@ -13,10 +13,10 @@ from mcap_ros2.decoder import DecoderFactory
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagError, BagReader, BagWriter
-from muc_ros.bag.replay import load_params_file, replay_bag
-from muc_ros.bag.sim_bag import write_sim_bag
-from muc_ros.cli import main
-from muc_ros.ros.params import ParameterError
+from muc_ros.cli.main import main
+from muc_ros.core.params import ParameterError
+from muc_ros.core.replay import load_params_file, replay_bag
+from muc_ros.sim.sim_bag import write_sim_bag
 
 SEED = 2
 
@@ -277,6 +277,6 @@ def test_cli_with_one_worker_writes_what_two_write(tmp_path, views_bag):
 
 
 def test_offline_replay_does_not_load_rclpy():
-    code = "import sys, muc_ros.bag.replay, muc_ros.bag.sim_bag, muc_ros.bag.info; print('rclpy' in sys.modules)"
+    code = "import sys, muc_ros.core.replay, muc_ros.sim.sim_bag, muc_ros.bag.info; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "False", out.stderr

@@ -7,9 +7,9 @@ import pytest
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
-from muc_ros.bag.sim_bag import binning_for, write_sim_bag
-from muc_ros.cli import main
+from muc_ros.cli.main import main
 from muc_ros.sim.render import background
+from muc_ros.sim.sim_bag import binning_for, write_sim_bag
 
 
 @pytest.fixture(scope="module")

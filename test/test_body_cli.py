@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from muc_ros.cli import main
+from muc_ros.cli.main import main
 
 
 def test_check_embedded_and_a_missing_file(capsys, tmp_path):

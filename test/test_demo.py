@@ -9,7 +9,7 @@ import numpy as np
 from PIL import Image
 
 from muc_ros.bag.io import BagReader
-from muc_ros.cli import main
+from muc_ros.cli.main import main
 
 
 def test_demo_writes_every_file_and_fusion_beats_a_single_view(tmp_path, capsys):
@@ -32,7 +32,7 @@ def test_demo_writes_every_file_and_fusion_beats_a_single_view(tmp_path, capsys)
 
 
 def test_check_lists_models_and_exits_zero():
-    result = subprocess.run([sys.executable, "-m", "muc_ros.cli", "check"], capture_output=True, text=True, timeout=120)
+    result = subprocess.run([sys.executable, "-m", "muc_ros.cli.main", "check"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
     assert "embedded procedural model" in result.stdout
     assert "fusion_default.pt (present)" in result.stdout

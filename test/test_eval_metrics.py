@@ -5,7 +5,7 @@ import math
 import torch
 
 from muc_ros.eval.metrics import mpjpe, pa_mpjpe, pa_mpvpe, procrustes_align
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 
 def _similar(points, seed=0):

@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from muc_ros.bag.sim_bag import write_sim_bag
 from muc_ros.body import load_body_model
-from muc_ros.fusion.bag_data import pairs_from_bag
 from muc_ros.fusion.data import tensors_from_pairs
+from muc_ros.sim.sim_bag import write_sim_bag
 from muc_ros.sim.tokens import token_shapes
+from muc_ros.train.bag_data import pairs_from_bag
 
 
 def test_bag_pairs_become_fusion_tensors(tmp_path):

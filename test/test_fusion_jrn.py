@@ -3,7 +3,7 @@
 import torch
 
 from muc_ros.fusion.jrn import JointReweighting
-from muc_ros.fusion.losses import jrn_loss, jrn_target
+from muc_ros.train.losses import jrn_loss, jrn_target
 
 TASK, HAND = (31, 32), (2, 32)
 

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from muc_ros.body import load_body_model
-from muc_ros.fusion.kinematics import forward_kinematics
+from muc_ros.train.kinematics import forward_kinematics
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,13 @@ import pytest
 import torch
 
 from muc_ros.fusion.mixing import mix_rotations, mix_vectors, normalise_scores
-from muc_ros.fusion.rotations import (axis_angle_to_matrix, axis_angle_to_quaternion, geodesic_angle,
-                                      matrix_to_axis_angle, quaternion_to_axis_angle)
+from muc_ros.geometry.rotations import (
+    axis_angle_to_matrix,
+    axis_angle_to_quaternion,
+    geodesic_angle,
+    matrix_to_axis_angle,
+    quaternion_to_axis_angle,
+)
 
 
 def test_rotation_round_trips():

@@ -9,9 +9,9 @@ import torch
 from muc_ros.body import load_body_model
 from muc_ros.fusion.model import DEFAULT_CHECKPOINT, CheckpointError, ModelConfig, MucFusion, save_checkpoint
 from muc_ros.fusion.pipeline import FusionPipeline
+from muc_ros.geometry.types import InvalidInput
 from muc_ros.sim.dataset import generate_samples
 from muc_ros.sim.tokens import token_shapes
-from muc_ros.types import InvalidInput
 
 
 @pytest.fixture(scope="module")

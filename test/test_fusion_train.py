@@ -8,11 +8,11 @@ import yaml
 
 from muc_ros import __version__
 from muc_ros.body import load_body_model
-from muc_ros.fusion.config import load_train_config, parse_train_config
-from muc_ros.fusion.losses import joint2d_loss, jrn_loss, smplx_loss
 from muc_ros.fusion.model import load_model, read_checkpoint
 from muc_ros.fusion.surface import SurfaceMaps
-from muc_ros.fusion.train import Trainer, random_view_subsets
+from muc_ros.train.config import load_train_config, parse_train_config
+from muc_ros.train.loop import Trainer, random_view_subsets
+from muc_ros.train.losses import joint2d_loss, jrn_loss, smplx_loss
 
 
 def _config(tmp_path, **stages):

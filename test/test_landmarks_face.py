@@ -13,9 +13,14 @@ import torch
 
 from muc_ros.body import load_body_model
 from muc_ros.encoder.landmarks.face import (
-    FIRST_SMPLX_FACE_JOINT, MEDIAPIPE_OF_SMPLX_FACE, NUM_FACE_MESH, NUM_SMPLX_FACE, FaceFitter, FaceRig,
+    FIRST_SMPLX_FACE_JOINT,
+    MEDIAPIPE_OF_SMPLX_FACE,
+    NUM_FACE_MESH,
+    NUM_SMPLX_FACE,
+    FaceFitter,
+    FaceRig,
 )
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 torch.set_num_threads(1)
 FACE = slice(FIRST_SMPLX_FACE_JOINT, FIRST_SMPLX_FACE_JOINT + NUM_SMPLX_FACE)

@@ -12,17 +12,17 @@ import pytest
 import torch
 
 from muc_ros.body import load_body_model
+from muc_ros.body.body_io import run_body
 from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
 from muc_ros.encoder.landmarks.hands import hand_pose_limits
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
 from muc_ros.encoder.landmarks.tokens import token_shapes
 from muc_ros.encoder.landmarks.topology import SMPLX_JOINT_OF_LANDMARK, body_pose_limits
 from muc_ros.eval.metrics import pa_mpjpe
-from muc_ros.fusion.body_io import run_body
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from muc_ros.sim.cameras import sample_rig
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from muc_ros.sim.landmark_views import LandmarkNoise, LandmarkViewModel, synthetic_landmarks
 from muc_ros.sim.poses import sample_body_pose, sample_hand_pose
+from muc_ros.sim.rig import sample_rig
 from muc_ros.sim.scene import PELVIS_HEIGHT_M, params_in_cameras, rest_pelvis, world_params
 
 torch.set_num_threads(1)

@@ -14,10 +14,14 @@ import torch
 from muc_ros.body import load_body_model
 from muc_ros.encoder.landmarks.detector import PoseLandmarks
 from muc_ros.encoder.landmarks.hands import (
-    HAND_SIDES, MEDIAPIPE_FINGERS, HandFitter, hand_pose_limits, smplx_points_of_hand,
+    HAND_SIDES,
+    MEDIAPIPE_FINGERS,
+    HandFitter,
+    hand_pose_limits,
+    smplx_points_of_hand,
 )
 from muc_ros.encoder.landmarks.parts import MAX_HAND_RESIDUAL_RAD, PartFitter
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from muc_ros.sim.poses import sample_body_pose, sample_hand_pose
 
 torch.set_num_threads(1)

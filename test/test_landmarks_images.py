@@ -13,14 +13,15 @@ import pytest
 import torch
 
 from muc_ros.body import load_body_model
-from muc_ros.encoder.base import EncoderUnavailable, create_backend
+from muc_ros.body.body_io import run_body
+from muc_ros.core.backends import create_backend
+from muc_ros.core.diagnostics import NodeStats
+from muc_ros.core.encoder_core import EncoderCore
+from muc_ros.encoder.base import EncoderUnavailable
 from muc_ros.eval.metrics import pa_mpjpe
-from muc_ros.fusion.body_io import run_body
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from muc_ros.ros.diagnostics import NodeStats
-from muc_ros.ros.encoder_core import EncoderCore
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.types import ImageFrame, InvalidInput, SmplxParams
 from muc_ros.sim.render import background, face_colours, render_view
-from muc_ros.types import ImageFrame, InvalidInput, SmplxParams
 
 torch.set_num_threads(1)
 

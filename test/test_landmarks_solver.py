@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import torch
 
-from muc_ros.encoder.landmarks.solver import (
-    kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks,
-)
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.encoder.landmarks.solver import kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 torch.set_num_threads(1)
 

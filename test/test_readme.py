@@ -5,7 +5,8 @@ from __future__ import annotations
 import re
 
 from conftest import MSG_DIR, REPO_ROOT
-from muc_ros.ros.params import ENCODER_PARAMS, FUSION_PARAMS, markdown_table
+
+from muc_ros.core.params import ENCODER_PARAMS, FUSION_PARAMS, markdown_table
 
 README = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
 NODE_SOURCES = {
@@ -29,7 +30,7 @@ def _table_after(heading: str) -> list:
 def test_parameter_tables_are_generated_from_the_specs():
     for specs in (ENCODER_PARAMS, FUSION_PARAMS):
         assert markdown_table(specs) in README, (
-            "README parameter table is out of date: regenerate with `python -m muc_ros.ros.params`")
+            "README parameter table is out of date: regenerate with `python -m muc_ros.core.params`")
 
 
 def test_topic_table_matches_the_nodes():

@@ -13,7 +13,7 @@ import pytest
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagWriter
-from muc_ros.types import FusedBody, SmplxParams
+from muc_ros.geometry.types import FusedBody, SmplxParams
 
 pytestmark = pytest.mark.graph
 
@@ -47,7 +47,7 @@ def test_readme_listener_logs_the_played_bodies(tmp_path, ros_domain_env):
     listener = subprocess.Popen([sys.executable, str(script)], env=ros_domain_env, stdout=subprocess.PIPE,
                                 stderr=subprocess.STDOUT, text=True)
     try:
-        play = subprocess.run([sys.executable, "-m", "muc_ros.cli", "bag", "play", str(bag), "--quiet",
+        play = subprocess.run([sys.executable, "-m", "muc_ros.cli.main", "bag", "play", str(bag), "--quiet",
                                "--wait-for-subscribers", "30", "--delay", "0.5"],
                               env=ros_domain_env, capture_output=True, text=True, timeout=60)
         assert play.returncode == 0, play.stdout + play.stderr

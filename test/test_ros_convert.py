@@ -1,4 +1,4 @@
-"""rclpy messages <-> muc_ros.types at the node edge: images, views, fused bodies, diagnostics."""
+"""rclpy messages <-> muc_ros.geometry.types at the node edge: images, views, fused bodies, diagnostics."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ from muc_msgs.msg import BodyMesh as BodyMeshMsg
 from muc_msgs.msg import FusedBody as FusedBodyMsg
 from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
 from rclpy.serialization import deserialize_message
+from ros_fakes import fake_view
 from sensor_msgs.msg import Image
 
+from muc_ros.core.diagnostics import WARN, StatusReport
+from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput, SmplxParams
 from muc_ros.ros import convert
-from muc_ros.ros.diagnostics import WARN, StatusReport
-from muc_ros.types import BodyMesh, FusedBody, InvalidInput, SmplxParams
-from ros_fakes import fake_view
 
 
 def image_msg(encoding: str, pixels: np.ndarray, step_pad: int = 0) -> Image:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-
-from muc_ros.ros.diagnostics import NodeStats
-from muc_ros.ros.encoder_core import EncoderCore
-from muc_ros.types import BodyGroundTruth, SmplxParams
 from ros_fakes import FakeBackend
+
+from muc_ros.core.diagnostics import NodeStats
+from muc_ros.core.encoder_core import EncoderCore
+from muc_ros.geometry.types import BodyGroundTruth, SmplxParams
 
 MS = 1_000_000
 

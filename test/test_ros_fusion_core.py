@@ -8,14 +8,14 @@ from typing import List
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message
+from ros_fakes import FakeBodyModel, FakePipeline, fake_view
 from visualization_msgs.msg import Marker, MarkerArray
 
-from muc_ros.ros.diagnostics import WARN, NodeStats
-from muc_ros.ros.fusion_core import FusionCore, FusionSettings, set_stamp_ns
+from muc_ros.core.diagnostics import WARN, NodeStats
+from muc_ros.core.fusion_core import FusionCore, FusionSettings, set_stamp_ns
+from muc_ros.core.params import FUSION_PARAMS, validate_fusion
+from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
 from muc_ros.ros.fusion_node import body_model_info
-from muc_ros.ros.params import FUSION_PARAMS, validate_fusion
-from muc_ros.types import BodyMesh, FusedBody, InvalidInput
-from ros_fakes import FakeBodyModel, FakePipeline, fake_view
 
 MS = 1_000_000
 S = 1_000_000_000

@@ -15,8 +15,8 @@ from typing import Dict, List
 import pytest
 import yaml
 
-from muc_ros.ros.fusion_core import FusionSettings
-from muc_ros.ros.params import FUSION_PARAMS, validate_fusion
+from muc_ros.core.fusion_core import FusionSettings
+from muc_ros.core.params import FUSION_PARAMS, validate_fusion
 from muc_ros.ros.probe import ProcessGroup, read_jsonl
 from muc_ros.sync import ApproximateTimeSynchronizer
 
@@ -166,7 +166,7 @@ def test_bringup_starts_every_node_and_stops_cleanly_on_sigterm(tmp_path, ros_do
     text = (Path(__file__).resolve().parents[1] / "config" / "muc.yaml").read_text()
     config.write_text(text.replace("fusion_mode: jrn+srn ", "fusion_mode: average "))
     with ProcessGroup(tmp_path) as g:
-        proc = g.start("run", [PY, "-m", "muc_ros.cli", "run", "--config", str(config)], ros_domain_env)
+        proc = g.start("run", [PY, "-m", "muc_ros.cli.main", "run", "--config", str(config)], ros_domain_env)
         g.wait_for("run", "fusing 4 views", 90)
         for cam in CAMS:
             assert f"camera '{cam}': encoder 'simulated'" in g.output("run")

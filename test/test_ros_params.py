@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from muc_ros.core.params import ENCODER_PARAMS, FUSION_PARAMS, ParameterError, validate, validate_fusion
 from muc_ros.ros.bringup import ENCODER, FUSION, NodeEntry, read_layout
-from muc_ros.ros.params import ENCODER_PARAMS, FUSION_PARAMS, ParameterError, validate, validate_fusion
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "muc.yaml"
 

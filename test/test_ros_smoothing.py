@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from muc_ros.fusion.smoothing import OneEuroConfig, OneEuroFilter, SmplxSmoother
-from muc_ros.types import SmplxParams
+from muc_ros.geometry.types import SmplxParams
 
 DT_NS = 33_333_333
 

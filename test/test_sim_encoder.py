@@ -6,17 +6,16 @@ import numpy as np
 import pytest
 
 from muc_ros.body import load_body_model
+from muc_ros.body.body_io import run_body
 from muc_ros.body.skeleton import JOINT_NAMES
-from muc_ros.encoder.base import create_backend
-from muc_ros.fusion.body_io import run_body
-from muc_ros.sim.cameras import Camera, look_at
+from muc_ros.core.backends import create_backend
+from muc_ros.geometry.cameras import CROP_SIZE, VIRTUAL_FOCAL, Camera, look_at, virtual_camera
+from muc_ros.geometry.types import ImageFrame, InvalidInput, SmplxParams
 from muc_ros.sim.dataset import generate_samples
 from muc_ros.sim.noise import NoiseModel, draw_view_noise
 from muc_ros.sim.observation import observe
 from muc_ros.sim.occlusion import joint_occlusion
 from muc_ros.sim.scene import make_sequence
-from muc_ros.sim.views import CROP_SIZE, VIRTUAL_FOCAL, virtual_camera
-from muc_ros.types import ImageFrame, InvalidInput, SmplxParams
 
 J = {n: i for i, n in enumerate(JOINT_NAMES)}
 

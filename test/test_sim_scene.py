@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-import torch
 
 from muc_ros.body import load_body_model
-from muc_ros.fusion.body_io import run_body
-from muc_ros.sim.cameras import look_at, sample_rig
+from muc_ros.body.body_io import run_body
+from muc_ros.geometry.cameras import look_at
 from muc_ros.sim.poses import BODY_LIMITS, sample_pose
+from muc_ros.sim.rig import sample_rig
 from muc_ros.sim.scene import make_sequence
 
 

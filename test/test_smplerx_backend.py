@@ -1,5 +1,5 @@
 """The "smplerx" backend end to end on a random-weight s32 checkpoint in the official layout, alone
-and inside the encoder node's core (muc_ros.ros.encoder_core, no DDS)."""
+and inside the encoder node's core (muc_ros.core.encoder_core, no DDS)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from muc_ros.encoder.base import EncoderUnavailable, create_backend
+from muc_ros.core.backends import create_backend
+from muc_ros.core.diagnostics import NodeStats
+from muc_ros.core.encoder_core import EncoderCore
+from muc_ros.encoder.base import EncoderUnavailable
 from muc_ros.encoder.smplerx import build_model, save_checkpoint
 from muc_ros.encoder.smplerx.preprocess import crop_for_box, crop_image
-from muc_ros.ros.diagnostics import NodeStats
-from muc_ros.ros.encoder_core import EncoderCore
-from muc_ros.types import ImageFrame
+from muc_ros.geometry.types import ImageFrame
 
 
 @pytest.fixture(scope="module")

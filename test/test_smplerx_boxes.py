@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from muc_ros.encoder.boxes import DetectorBoxes, FullFrameBoxes, TopicBoxes, make_box_source
-from muc_ros.types import ImageFrame, InvalidInput
+from muc_ros.geometry.types import ImageFrame, InvalidInput
 
 
 def frame(camera: str = "cam0", stamp: int = 0, h: int = 120, w: int = 160) -> ImageFrame:

@@ -105,7 +105,7 @@ def test_unreadable_files(tmp_path):
 
 
 def test_check_command(s32_file, tmp_path, capsys):
-    from muc_ros.cli import main
+    from muc_ros.cli.main import main
 
     assert main(["smplerx-check", s32_file, "--size", "s32"]) == 0
     out = capsys.readouterr().out

@@ -8,7 +8,7 @@ import pytest
 from muc_ros.encoder.smplerx import config as C
 from muc_ros.encoder.smplerx.postprocess import SourceCamera, source_translation, virtual_camera
 from muc_ros.encoder.smplerx.preprocess import Crop, check_image, crop_for_box, crop_image, sanitize_box
-from muc_ros.types import InvalidInput
+from muc_ros.geometry.types import InvalidInput
 
 
 def test_crop_is_384_by_512_extended_and_centred():

@@ -1,7 +1,7 @@
 """rosbag2 MCAP bags without ROS: read, write, synthetic recordings, offline replay (no rclpy).
 
     typestore.py       rosbags type store: ROS 2 Jazzy + muc_msgs (installed share/ or source tree)
-    convert.py         rosbags messages <-> muc_ros.types (and sensor_msgs Image / CameraInfo)
+    convert.py         rosbags messages <-> muc_ros.geometry.types (and sensor_msgs Image / CameraInfo)
     io.py              BagReader / BagWriter: rosbag2 directory or single .mcap, atomic output
     info.py            `muc-ros bag info` summary
     sim_bag.py         `muc-ros sim`: synthetic multi-view bags

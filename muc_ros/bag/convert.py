@@ -1,7 +1,7 @@
-"""rosbags message objects <-> muc_ros.types, field for field (no rclpy).
+"""rosbags message objects <-> muc_ros.geometry.types, field for field (no rclpy).
 
 Each `*_to_msg` builds a rosbags message of the muc_typestore(); each `*_from_msg` accepts any object
-with the message's attributes (rosbags or rclpy) and returns validated muc_ros.types.
+with the message's attributes (rosbags or rclpy) and returns validated muc_ros.geometry.types.
 Stamps are integer nanoseconds; arrays float32 unless the message says otherwise.
 """
 
@@ -12,7 +12,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from muc_ros.bag.typestore import muc_typestore
-from muc_ros.types import BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
 NS_PER_S = 1_000_000_000
 

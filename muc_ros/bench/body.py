@@ -17,11 +17,11 @@ from typing import Callable, List, Optional
 import numpy as np
 import torch
 
-from muc_ros.bench import BenchRow, time_ms
 from muc_ros.body import load_body_model
 from muc_ros.body.embedded import embedded_model_path, write_full_size_model
 from muc_ros.body.render import intrinsics, look_at_camera, render_mesh
 from muc_ros.body.uv import UVNormalMapper
+from muc_ros.eval.timing import BenchRow, time_ms
 
 
 def _params(batch: int) -> dict:

@@ -17,7 +17,7 @@ import traceback
 from datetime import datetime, timezone
 from typing import List, Sequence
 
-from muc_ros.bench import BenchRow
+from muc_ros.eval.timing import BenchRow
 
 # area name -> module; the order is the order of the report
 AREAS = {

@@ -16,9 +16,9 @@ from typing import List
 import numpy as np
 import torch
 
-from muc_ros.bench import BenchRow, time_ms
 from muc_ros.encoder.smplerx import SIZES, build_model, save_checkpoint
-from muc_ros.types import ImageFrame
+from muc_ros.eval.timing import BenchRow, time_ms
+from muc_ros.geometry.types import ImageFrame
 
 QUICK_SIZES = ("s32", "b32")
 

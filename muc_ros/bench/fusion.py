@@ -12,7 +12,7 @@ from typing import List
 
 import torch
 
-from muc_ros.bench import BenchRow, time_ms
+from muc_ros.eval.timing import BenchRow, time_ms
 
 VIEW_COUNTS = (1, 2, 4, 8)
 

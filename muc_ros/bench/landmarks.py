@@ -11,14 +11,13 @@ against MediaPipe alone.
 
 from __future__ import annotations
 
-from typing import List
-
 import time
+from typing import List
 
 import numpy as np
 import torch
 
-from muc_ros.bench import BenchRow, time_ms
+from muc_ros.eval.timing import BenchRow, time_ms
 
 GROUP = "landmarks"
 ADAM_STEPS = 100
@@ -27,7 +26,7 @@ ADAM_STEPS = 100
 def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
     """Baseline: minimise the fitter's own cost with Adam over axis-angle parameters."""
     from muc_ros.encoder.landmarks.fitting import FitState
-    from muc_ros.fusion.rotations import axis_angle_to_matrix
+    from muc_ros.geometry.rotations import axis_angle_to_matrix
 
     init = fitter.initial_state(target)
     rot = torch.zeros(init.local_rotations.shape[0], 22, 3, requires_grad=True)
@@ -46,12 +45,12 @@ def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
 def run(quick: bool) -> List[BenchRow]:
     from muc_ros.bag.convert import view_to_msg
     from muc_ros.body import load_body_model
+    from muc_ros.body.body_io import run_body
     from muc_ros.encoder.landmarks.detector import MediaPipeDetector
     from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
     from muc_ros.encoder.landmarks.parts import PartFitter
-    from muc_ros.fusion.body_io import run_body
+    from muc_ros.geometry.types import SmplxParams
     from muc_ros.sim.render import face_colours, render_view
-    from muc_ros.types import SmplxParams
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)

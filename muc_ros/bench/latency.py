@@ -20,7 +20,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 import yaml
 
-from muc_ros.bench import BenchRow
+from muc_ros.eval.timing import BenchRow
 from muc_ros.ros.probe import ProcessGroup, read_jsonl
 
 CAMS = ["cam0", "cam1", "cam2", "cam3"]

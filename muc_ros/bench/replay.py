@@ -2,7 +2,7 @@
 
 The baseline is real time (the bag's duration): ratio = bag seconds / wall seconds is the
 multiple of real time (target >= 5x). Replay fuses the synchronised sets in batches
-(muc_ros.bag.replay.REPLAY_BATCH) on REPLAY_WORKERS threads, writing the output bag on another;
+(muc_ros.core.replay.REPLAY_BATCH) on REPLAY_WORKERS threads, writing the output bag on another;
 measured alongside: the same with one fusion worker, replay with mesh and markers off
 (mesh_rate = marker_rate = 0), replay one set at a time as the live node fuses (batch_size 1),
 and, on the same synchronised sets without bag, synchroniser or outputs, the fusion pipeline alone
@@ -20,7 +20,7 @@ from typing import List
 
 import torch
 
-from muc_ros.bench import BenchRow
+from muc_ros.eval.timing import BenchRow
 
 CAMERAS = 4
 FPS = 30.0
@@ -48,9 +48,9 @@ def run(quick: bool) -> List[BenchRow]:
 def _rows(quick: bool, threads: int) -> List[BenchRow]:
     from muc_ros.bag import convert as C
     from muc_ros.bag.io import BagReader
-    from muc_ros.bag.replay import REPLAY_BATCH, REPLAY_WORKERS, replay_bag
-    from muc_ros.bag.sim_bag import write_sim_bag
     from muc_ros.body import load_body_model
+    from muc_ros.core.replay import REPLAY_BATCH, REPLAY_WORKERS, replay_bag
+    from muc_ros.sim.sim_bag import write_sim_bag
 
     seconds = 10.0  # a short bag is mostly start-up and the last batches (3 s: ~20 % slower per set)
     body_model = load_body_model()

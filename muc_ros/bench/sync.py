@@ -14,7 +14,7 @@ import random
 import time
 from typing import Dict, List, Tuple
 
-from muc_ros.bench import BenchRow
+from muc_ros.eval.timing import BenchRow
 from muc_ros.sync import ApproximateTimeSynchronizer
 
 MS = 1_000_000

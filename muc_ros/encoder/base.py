@@ -5,7 +5,7 @@ from __future__ import annotations
 import abc
 from typing import Dict, List, Optional, Sequence
 
-from muc_ros.types import ImageFrame, ViewEstimate
+from muc_ros.geometry.types import ImageFrame, ViewEstimate
 
 
 class EncoderUnavailable(RuntimeError):
@@ -39,25 +39,3 @@ class EncoderBackend(abc.ABC):
     def close(self) -> None:
         """Release models and devices. Default: nothing to release."""
 
-
-_REGISTRY: Dict[str, str] = {
-    # backend name -> "module:ClassName", imported lazily so optional dependencies stay optional
-    "simulated": "muc_ros.encoder.simulated:SimulatedEncoder",
-    "smplerx": "muc_ros.encoder.smplerx_backend:SmplerXEncoder",
-    "landmarks": "muc_ros.encoder.landmarks:LandmarkEncoder",
-}
-
-
-def backend_names() -> List[str]:
-    return sorted(_REGISTRY)
-
-
-def create_backend(name: str, **options) -> EncoderBackend:
-    """Instantiate a backend by name; options are the backend's own keyword arguments."""
-    import importlib
-
-    if name not in _REGISTRY:
-        raise ValueError(f"unknown encoder backend '{name}' (allowed: {', '.join(backend_names())})")
-    module_name, class_name = _REGISTRY[name].split(":")
-    cls = getattr(importlib.import_module(module_name), class_name)
-    return cls(**options)

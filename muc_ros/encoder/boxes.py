@@ -12,7 +12,7 @@ from typing import Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
-from muc_ros.types import ImageFrame, InvalidInput
+from muc_ros.geometry.types import ImageFrame, InvalidInput
 
 #: detector(pixels (H, W, 3) uint8 RGB) -> list of (box (4,) xyxy pixels, score in [0, 1]) for persons
 Detector = Callable[[np.ndarray], Sequence[Tuple[np.ndarray, float]]]

@@ -22,7 +22,7 @@ from muc_ros.encoder.smplerx.model import SmplerXOutput
 from muc_ros.encoder.smplerx.postprocess import SourceCamera, source_translation
 from muc_ros.encoder.smplerx.preprocess import Crop, check_image, crop_for_box, crop_image
 from muc_ros.encoder.smplerx.smplx_layer import HAND_JOINTS, load_smplerx_layer, run_smplx_layer
-from muc_ros.types import ImageFrame, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.geometry.types import ImageFrame, InvalidInput, SmplxParams, ViewEstimate
 
 log = logging.getLogger(__name__)
 

@@ -9,9 +9,9 @@ from typing import Dict, Sequence
 import cv2
 import numpy as np
 
+from muc_ros.body.body_io import run_body
 from muc_ros.body.render import project, render_mesh
-from muc_ros.fusion.body_io import run_body
-from muc_ros.types import FusedBody, SmplxParams
+from muc_ros.geometry.types import FusedBody, SmplxParams
 
 BODY_JOINTS = slice(1, 22)  # the 21 body joints the JRN weighs (columns 0..20 of joint_weights)
 VIEW_COLOUR = (120, 160, 235)   # RGB: single-view meshes, blue
@@ -74,7 +74,7 @@ def write_contact_sheet(path: str, panels: Sequence[CameraPanel], fused: FusedBo
     """Write the PNG at `path`: row 1 each camera with its own mesh (blue) and the JRN weight of each
     body joint for that view (red disks); row 2 the fused mesh (orange) and the truth (green) over
     the reference camera's image, and the error table as bars. `truth` is in the reference camera's
-    frame; errors: {row name: {metric: mm}} (muc_ros.demo.metrics_by_cameras). Returns path."""
+    frame; errors: {row name: {metric: mm}} (muc_ros.cli.demo.metrics_by_cameras). Returns path."""
     import matplotlib
 
     matplotlib.use("Agg")

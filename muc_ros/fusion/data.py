@@ -24,8 +24,8 @@ from typing import Dict, Iterable, List, Sequence, Tuple
 import numpy as np
 import torch
 
-from muc_ros.fusion.body_io import run_body
-from muc_ros.types import BodyGroundTruth, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.body.body_io import run_body
+from muc_ros.geometry.types import BodyGroundTruth, InvalidInput, SmplxParams, ViewEstimate
 
 INPUT_KEYS = ("task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "betas",
               "expression")

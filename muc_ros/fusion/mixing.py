@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import torch
 
-from muc_ros.fusion.rotations import axis_angle_to_quaternion, quaternion_to_axis_angle
+from muc_ros.geometry.rotations import axis_angle_to_quaternion, quaternion_to_axis_angle
 
 MIXING_MODES = ("axis_angle", "so3")
 

@@ -27,12 +27,12 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 import torch
 
-from muc_ros.fusion.body_io import run_body
+from muc_ros.body.body_io import run_body
 from muc_ros.fusion.data import fused_pose_of
 from muc_ros.fusion.mixing import MIXING_MODES, mix_rotations, mix_vectors
 from muc_ros.fusion.model import MucFusion, default_checkpoint, load_model
 from muc_ros.fusion.surface import BODY_CHUNK, SurfaceMaps
-from muc_ros.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.geometry.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
 FUSION_MODES = ("average", "jrn", "jrn+srn")
 

@@ -19,8 +19,8 @@ from typing import Dict, Optional
 import numpy as np
 import torch
 
-from muc_ros.fusion.rotations import axis_angle_to_quaternion, quaternion_to_axis_angle
-from muc_ros.types import POSE_FIELD_SIZES, SmplxParams
+from muc_ros.geometry.rotations import axis_angle_to_quaternion, quaternion_to_axis_angle
+from muc_ros.geometry.types import POSE_FIELD_SIZES, SmplxParams
 
 ROTATION_FIELDS = tuple(name for name in POSE_FIELD_SIZES if name != "transl")
 VECTOR_FIELDS = ("transl", "betas", "expression")

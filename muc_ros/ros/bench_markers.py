@@ -11,7 +11,7 @@ from typing import List
 
 import numpy as np
 
-from muc_ros.bench import BenchRow, time_ms
+from muc_ros.eval.timing import BenchRow, time_ms
 from muc_ros.viz.cdr import marker_array_cdr
 from muc_ros.viz.markers import MeshLayout, body_markers
 

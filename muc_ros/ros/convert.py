@@ -1,4 +1,4 @@
-"""Messages <-> muc_ros.types at the ROS edge.
+"""Messages <-> muc_ros.geometry.types at the ROS edge.
 
 One converter serves bags and the live graph: muc_ros.bag.convert maps the types to message objects
 field for field, and its `*_from_msg` functions read rclpy messages as well (same attribute names).
@@ -13,8 +13,8 @@ from typing import Any, Dict, List, Type
 
 from muc_ros.bag import convert as bag_convert
 from muc_ros.bag.typestore import muc_typestore
-from muc_ros.ros.diagnostics import StatusReport
-from muc_ros.types import BodyGroundTruth, BodyMesh, FusedBody, ViewEstimate
+from muc_ros.core.diagnostics import StatusReport
+from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ViewEstimate
 
 # reading rclpy messages (validated; raise InvalidInput naming the field)
 view_from_msg = bag_convert.view_from_msg

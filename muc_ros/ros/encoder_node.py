@@ -20,14 +20,15 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import Image
 
-from muc_ros.encoder.base import EncoderBackend, create_backend
+from muc_ros.core.backends import create_backend
+from muc_ros.core.diagnostics import NodeStats, ThrottledLog
+from muc_ros.core.encoder_core import EncoderCore
+from muc_ros.core.params import ENCODER_PARAMS, ParameterError, validate
+from muc_ros.encoder.base import EncoderBackend
+from muc_ros.geometry.types import InvalidInput
 from muc_ros.ros import convert
-from muc_ros.ros.diagnostics import NodeStats, ThrottledLog
-from muc_ros.ros.encoder_core import EncoderCore
 from muc_ros.ros.node_params import declare, qos
-from muc_ros.ros.params import ENCODER_PARAMS, ParameterError, validate
 from muc_ros.ros.spin import run_nodes
-from muc_ros.types import InvalidInput
 
 GROUND_TRUTH_BACKENDS = ("simulated",)
 DIAGNOSTICS_PERIOD_S = 1.0

@@ -3,16 +3,15 @@
     ros2 run muc_ros fusion_node --ros-args --params-file config/muc.yaml
     fusion_node --ros-args -p view_topics:="[cam0/view_estimate, cam1/view_estimate]"
 
-A thin adapter around muc_ros.ros.fusion_core.FusionCore: parameters in, messages converted at
+A thin adapter around muc_ros.core.fusion_core.FusionCore: parameters in, messages converted at
 the edge, outputs published as CDR bytes. See config/muc.yaml for every parameter.
 """
 
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable, Dict, Optional, Sequence, Tuple
+from typing import Any, Callable, Optional, Sequence
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from muc_msgs.msg import BodyMesh as BodyMeshMsg
 from muc_msgs.msg import FusedBody as FusedBodyMsg
@@ -20,13 +19,13 @@ from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
+from muc_ros.core.diagnostics import NodeStats, ThrottledLog
+from muc_ros.core.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
+from muc_ros.core.params import FUSION_PARAMS, validate_fusion
+from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
 from muc_ros.ros import convert
-from muc_ros.ros.diagnostics import NodeStats, ThrottledLog
-from muc_ros.ros.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
 from muc_ros.ros.node_params import declare, qos
-from muc_ros.ros.params import FUSION_PARAMS, validate_fusion
 from muc_ros.ros.spin import run_nodes
-from muc_ros.types import BodyMesh, FusedBody, InvalidInput, SmplxParams
 
 TICK_PERIOD_S = 0.01  # how often silent cameras are checked for (partial sets), seconds
 

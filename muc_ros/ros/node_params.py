@@ -1,4 +1,4 @@
-"""Declaring muc_ros.ros.params specs on an rclpy node, and QoS profiles from parameters."""
+"""Declaring muc_ros.core.params specs on an rclpy node, and QoS profiles from parameters."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from muc_ros.ros.params import ParameterError, ParamSpec
+from muc_ros.core.params import ParameterError, ParamSpec
 
 
 def declare(node: Node, specs: Sequence[ParamSpec]) -> Dict[str, Any]:

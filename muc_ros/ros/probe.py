@@ -30,13 +30,13 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from muc_msgs.msg import FusedBody as FusedBodyMsg
 from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 
+from muc_ros.geometry.types import SmplxParams, ViewEstimate
 from muc_ros.ros import convert
-from muc_ros.types import SmplxParams, ViewEstimate
 
 
 class ProcessGroup:

@@ -8,14 +8,15 @@ from typing import Iterator, List, Optional
 import numpy as np
 from tqdm import tqdm
 
-from muc_ros.fusion.body_io import run_body
-from muc_ros.sim.cameras import Camera, sample_rig
+from muc_ros.body.body_io import run_body
+from muc_ros.geometry.cameras import Camera
+from muc_ros.geometry.types import BodyGroundTruth, SmplxParams, ViewEstimate
 from muc_ros.sim.noise import NoiseModel, ViewNoise
 from muc_ros.sim.poses import sample_pose
+from muc_ros.sim.rig import sample_rig
 from muc_ros.sim.scene import PELVIS_HEIGHT_M, ground_truth, world_params
 from muc_ros.sim.tokens import TokenCode
 from muc_ros.sim.views import simulate_views, view_rng
-from muc_ros.types import BodyGroundTruth, SmplxParams, ViewEstimate
 
 SAMPLE_PERIOD_NS = 33_333_333
 

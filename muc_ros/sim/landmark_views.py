@@ -41,16 +41,24 @@ import numpy as np
 from muc_ros.encoder.landmarks.detector import PoseLandmarks, in_image
 from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
 from muc_ros.encoder.landmarks.face import (
-    FIRST_SMPLX_FACE_JOINT, MEDIAPIPE_OF_SMPLX_FACE, NUM_FACE_MESH, NUM_SMPLX_FACE,
+    FIRST_SMPLX_FACE_JOINT,
+    MEDIAPIPE_OF_SMPLX_FACE,
+    NUM_FACE_MESH,
+    NUM_SMPLX_FACE,
 )
 from muc_ros.encoder.landmarks.hands import HAND_SIDES, smplx_points_of_hand
 from muc_ros.encoder.landmarks.topology import (
-    ANCHOR_JOINT_OF_LANDMARK, FACE_LANDMARKS, LANDMARK_NAMES, LEFT_HIP, RIGHT_HIP, SMPLX_JOINT_OF_LANDMARK,
+    ANCHOR_JOINT_OF_LANDMARK,
+    FACE_LANDMARKS,
+    LANDMARK_NAMES,
+    LEFT_HIP,
+    RIGHT_HIP,
+    SMPLX_JOINT_OF_LANDMARK,
 )
-from muc_ros.sim.cameras import Camera
+from muc_ros.geometry.cameras import Camera
+from muc_ros.geometry.types import ViewEstimate
 from muc_ros.sim.observation import face_forward
 from muc_ros.sim.occlusion import joint_occlusion
-from muc_ros.types import ViewEstimate
 
 _FACE = np.isin(np.arange(len(LANDMARK_NAMES)), FACE_LANDMARKS)
 _MIRROR = np.array([LANDMARK_NAMES.index(n.replace("left", "#").replace("right", "left").replace("#", "right"))

@@ -11,7 +11,7 @@ from typing import List
 import numpy as np
 
 from muc_ros.body.skeleton import JOINT_NAMES, LEFT_HAND_JOINTS, RIGHT_HAND_JOINTS
-from muc_ros.sim.cameras import Camera
+from muc_ros.geometry.cameras import Camera
 from muc_ros.sim.occlusion import joint_occlusion
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}

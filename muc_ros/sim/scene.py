@@ -13,11 +13,12 @@ from typing import Dict, List, Sequence
 import numpy as np
 import torch
 
-from muc_ros.fusion.body_io import run_body
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from muc_ros.sim.cameras import Camera, sample_rig
+from muc_ros.body.body_io import run_body
+from muc_ros.geometry.cameras import Camera
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.types import BodyGroundTruth, SmplxParams
 from muc_ros.sim.poses import MotionSequence
-from muc_ros.types import BodyGroundTruth, SmplxParams
+from muc_ros.sim.rig import sample_rig
 
 PELVIS_HEIGHT_M = 0.95
 WORLD_FRAME = "world"

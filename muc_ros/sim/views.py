@@ -1,12 +1,8 @@
 """One camera's simulated single-view estimate (what a SMPLer-X-like encoder would publish).
 
 Parameters are the true ones in that camera's frame, corrupted by the noise model (noise.py); the
-camera estimate is the body's translation in the encoder's virtual crop camera (REFERENCE.md:
-focal 5000 px, principal point (96, 128) in a 192 x 256 crop of the body box):
-    crop height h_c = max(box height, box width / 0.75) pixels of the source image,
-    t_z = 5000 * z_pelvis * h_c / (f_y * 256),
-    t_x = (u_crop - 96) * t_z / 5000,  t_y = (v_crop - 128) * t_z / 5000,
-with (u_crop, v_crop) the estimated pelvis's pixel in the crop. Draws are deterministic for a
+camera estimate is the body's translation in the encoder's virtual crop camera
+(geometry.cameras.virtual_camera). Draws are deterministic for a
 (seed, stamp, camera id) triple.
 """
 
@@ -19,20 +15,17 @@ import numpy as np
 import torch
 
 from muc_ros import __version__
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from muc_ros.sim.cameras import Camera
+from muc_ros.fusion.data import fused_pose_of
+from muc_ros.geometry.cameras import Camera, virtual_camera
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.types import SmplxParams, ViewEstimate
 from muc_ros.sim.noise import NoiseModel, ViewNoise, draw_view_noise
 from muc_ros.sim.observation import observe
-from muc_ros.fusion.data import fused_pose_of
 from muc_ros.sim.scene import params_in_cameras
 from muc_ros.sim.tokens import TokenCode
-from muc_ros.types import SmplxParams, ViewEstimate
 
 ENCODER_NAME = "simulated"
 ENCODER_VERSION = f"sim-noise-1/{__version__}"
-VIRTUAL_FOCAL = 5000.0
-VIRTUAL_PRINCIPAL = (96.0, 128.0)
-CROP_SIZE = (192, 256)
 
 
 def view_rng(seed: int, stamp_ns: int, camera_id: str) -> np.random.Generator:
@@ -50,20 +43,6 @@ def _perturb(aa: np.ndarray, shrink: np.ndarray, bias: np.ndarray, eps: np.ndarr
     m = (axis_angle_to_matrix(torch.as_tensor(aa * shrink[..., None])) @ axis_angle_to_matrix(torch.as_tensor(bias))
          @ axis_angle_to_matrix(torch.as_tensor(eps)))
     return matrix_to_axis_angle(m).numpy().astype(np.float32)
-
-
-def virtual_camera(pelvis_camera: np.ndarray, body_box: np.ndarray, camera: Camera) -> np.ndarray:
-    """(3,) float32 (tx, ty, tz) of the body in the virtual crop camera (see module docstring)."""
-    width, height = max(body_box[2] - body_box[0], 1.0), max(body_box[3] - body_box[1], 1.0)
-    crop_h = max(height, width / 0.75)
-    crop_w = 0.75 * crop_h
-    center = 0.5 * (body_box[:2] + body_box[2:])
-    pelvis_uv = camera.project(pelvis_camera)
-    u_crop = (pelvis_uv[0] - (center[0] - 0.5 * crop_w)) * CROP_SIZE[0] / crop_w
-    v_crop = (pelvis_uv[1] - (center[1] - 0.5 * crop_h)) * CROP_SIZE[1] / crop_h
-    tz = VIRTUAL_FOCAL * max(pelvis_camera[2], 0.1) * crop_h / (camera.fy * CROP_SIZE[1])
-    return np.array([(u_crop - VIRTUAL_PRINCIPAL[0]) * tz / VIRTUAL_FOCAL,
-                     (v_crop - VIRTUAL_PRINCIPAL[1]) * tz / VIRTUAL_FOCAL, tz], np.float32)
 
 
 def _draw_errors(noise: ViewNoise, rng: np.random.Generator, num_betas: int, num_expression: int) -> dict:

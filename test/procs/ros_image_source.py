@@ -18,8 +18,8 @@ from rclpy.qos import QoSProfile, qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Image
 
+from muc_ros.geometry.types import BodyGroundTruth, SmplxParams
 from muc_ros.ros import convert
-from muc_ros.types import BodyGroundTruth, SmplxParams
 
 START_NS = 1_767_225_600 * 1_000_000_000
 

@@ -19,7 +19,7 @@ from muc_ros.encoder.base import EncoderBackend
 from muc_ros.encoder.landmarks.detector import LandmarkDetector, MediaPipeDetector
 from muc_ros.encoder.landmarks.estimator import ENCODER_NAME, ENCODER_VERSION, LandmarkEstimator, ViewInput
 from muc_ros.encoder.landmarks.tokens import token_shapes
-from muc_ros.types import ImageFrame, InvalidInput, ViewEstimate
+from muc_ros.geometry.types import ImageFrame, InvalidInput, ViewEstimate
 
 #: the fusion checkpoint trained for this backend's token space (muc_ros/data/)
 FUSION_CHECKPOINT = "fusion_landmarks.pt"

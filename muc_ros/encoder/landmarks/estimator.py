@@ -14,19 +14,21 @@ import numpy as np
 import torch
 
 from muc_ros import __version__
-from muc_ros.encoder.landmarks.camera import assumed_camera, box_of
+from muc_ros.encoder.landmarks.boxes import box_of
 from muc_ros.encoder.landmarks.detector import PoseLandmarks
 from muc_ros.encoder.landmarks.fitting import FitResult, FitState, FitTarget, PoseFitter
 from muc_ros.encoder.landmarks.parts import PartFitter, ViewParts
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
 from muc_ros.encoder.landmarks.tokens import HAND_LANDMARKS, TokenPacker, ViewFit
 from muc_ros.encoder.landmarks.topology import (
-    FACE_LANDMARKS, LANDMARK_FIT_WEIGHT, body_pose_limits, joint_evidence_matrix,
+    FACE_LANDMARKS,
+    LANDMARK_FIT_WEIGHT,
+    body_pose_limits,
+    joint_evidence_matrix,
 )
-from muc_ros.fusion.rotations import matrix_to_axis_angle
-from muc_ros.sim.cameras import Camera
-from muc_ros.sim.views import virtual_camera
-from muc_ros.types import SmplxParams, ViewEstimate
+from muc_ros.geometry.cameras import Camera, assumed_camera, virtual_camera
+from muc_ros.geometry.rotations import matrix_to_axis_angle
+from muc_ros.geometry.types import SmplxParams, ViewEstimate
 
 ENCODER_NAME = "landmarks"
 ENCODER_VERSION = f"holistic+lm-fit-2/{__version__}"

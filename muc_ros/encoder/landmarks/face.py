@@ -40,9 +40,14 @@ import numpy as np
 import torch
 
 from muc_ros.encoder.landmarks.solver import (
-    EYE3, inverse_right_jacobian, kabsch_rotation, levenberg_marquardt, rotation_log, skew,
+    EYE3,
+    inverse_right_jacobian,
+    kabsch_rotation,
+    levenberg_marquardt,
+    rotation_log,
+    skew,
 )
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 NUM_FACE_MESH = 468
 FIRST_SMPLX_FACE_JOINT = 76

@@ -31,7 +31,12 @@ import torch
 
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
 from muc_ros.encoder.landmarks.solver import (
-    inverse_right_jacobian, kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks, swing,
+    inverse_right_jacobian,
+    kabsch_rotation,
+    levenberg_marquardt,
+    rotation_log,
+    set_diagonal_blocks,
+    swing,
 )
 from muc_ros.encoder.landmarks.topology import (
     LANDMARK_FIT_WEIGHT,
@@ -41,7 +46,7 @@ from muc_ros.encoder.landmarks.topology import (
     TORSO_LANDMARKS,
     body_pose_limits,
 )
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 NUM_UNKNOWNS = 3 * NUM_FIT_JOINTS + 7  # rotation updates (66), offset (3), log scale (1), translation (3)
 _OFFSET, _LOG_SCALE, _TRANSL = slice(66, 69), 69, slice(70, 73)

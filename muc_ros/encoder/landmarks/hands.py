@@ -33,9 +33,14 @@ import numpy as np
 import torch
 
 from muc_ros.encoder.landmarks.solver import (
-    inverse_right_jacobian, kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks, swing,
+    inverse_right_jacobian,
+    kabsch_rotation,
+    levenberg_marquardt,
+    rotation_log,
+    set_diagonal_blocks,
+    swing,
 )
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 NUM_HAND_LANDMARKS = 21
 NUM_FINGER_JOINTS = 15

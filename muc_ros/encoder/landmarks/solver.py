@@ -14,7 +14,7 @@ from typing import Callable, Optional, Sequence, Tuple
 
 import torch
 
-from muc_ros.fusion.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 
 #: residuals (B, R), Jacobian (B, R, N) or None when not asked for, and extra per-sample tensors
 #: (batch first) worth keeping

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 
 from muc_ros.encoder.smplerx import config as C
-from muc_ros.types import InvalidInput
+from muc_ros.geometry.types import InvalidInput
 
 
 @dataclass(frozen=True)

@@ -1,18 +1,28 @@
-"""Pinhole cameras and random multi-camera rigs around a person (world frame: z up, metres).
+"""Pinhole cameras, the look-at pose, the camera the backends assume and the encoder's virtual crop camera.
 
 A camera's optical frame follows REP 103: z forward, x right, y down. `world_T_camera` maps
-camera coordinates to world coordinates (4 x 4, float64).
+camera coordinates to world coordinates (4 x 4, float64); the world frame is z up, metres.
+
+The virtual crop camera is SMPLer-X's (REFERENCE.md: focal 5000 px, principal point (96, 128) in a
+192 x 256 crop of the body box):
+    crop height h_c = max(box height, box width / 0.75) pixels of the source image,
+    t_z = 5000 * z_pelvis * h_c / (f_y * 256),
+    t_x = (u_crop - 96) * t_z / 5000,  t_y = (v_crop - 128) * t_z / 5000,
+with (u_crop, v_crop) the pelvis's pixel in the crop.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import List, Tuple
+from typing import Tuple
 
 import numpy as np
 
-RESOLUTIONS: Tuple[Tuple[int, int], ...] = ((640, 480), (1280, 720), (1920, 1080))
 WORLD_UP = np.array([0.0, 0.0, 1.0])
+VIRTUAL_FOCAL = 5000.0
+VIRTUAL_PRINCIPAL = (96.0, 128.0)
+CROP_SIZE = (192, 256)
 
 
 @dataclass
@@ -81,41 +91,24 @@ def look_at(position: np.ndarray, target: np.ndarray, roll: float = 0.0) -> np.n
     return out
 
 
-def sample_rig(rng: np.random.Generator, num_cameras: int, pelvis_world: np.ndarray,
-               closeup_prob: float = 0.2) -> List[Camera]:
-    """A random rig of `num_cameras` cameras around a person whose pelvis is at `pelvis_world` (3,).
+def assumed_camera(camera_id: str, width: int, height: int, hfov_deg: float) -> Camera:
+    """Square pixels, principal point at the centre, `hfov_deg` across the image width."""
+    if not 1.0 < hfov_deg < 179.0:
+        raise ValueError(f"camera '{camera_id}': field of view {hfov_deg} degrees, expected between 1 and 179")
+    f = 0.5 * width / math.tan(math.radians(hfov_deg) / 2.0)
+    return Camera(camera_id=camera_id, width=int(width), height=int(height), fx=f, fy=f, cx=width / 2.0,
+                  cy=height / 2.0, world_T_camera=np.eye(4))
 
-    Cameras sit 2 to 8 m away (horizontal distance), spread in azimuth with jitter, 0.3 to 2.8 m
-    high, aimed near the torso with varied tilt and a little roll; horizontal field of view 45 to 80
-    degrees. A close-up (probability `closeup_prob`) uses a 18 to 35 degree lens aimed at the chest
-    or head, so the legs are often cut off by the image border.
-    """
-    if num_cameras < 1:
-        raise ValueError(f"sample_rig: num_cameras must be >= 1, got {num_cameras}")
-    base = rng.uniform(0.0, 2.0 * np.pi)
-    cameras = []
-    for i in range(num_cameras):
-        azimuth = base + 2.0 * np.pi * i / num_cameras + rng.uniform(-1.0, 1.0) * np.pi / num_cameras
-        distance = rng.uniform(2.0, 8.0)
-        height = rng.uniform(0.3, 2.8)
-        position = pelvis_world + np.array([distance * np.cos(azimuth), distance * np.sin(azimuth), 0.0])
-        position[2] = height
-        closeup = rng.random() < closeup_prob
-        target = pelvis_world + np.array([0.0, 0.0, rng.uniform(0.35, 0.7) if closeup else rng.normal(0.1, 0.2)])
-        target[:2] += rng.normal(0.0, 0.15, 2)
-        width, height_px = RESOLUTIONS[rng.integers(len(RESOLUTIONS))]
-        fov = np.deg2rad(rng.uniform(18.0, 35.0) if closeup else rng.uniform(45.0, 80.0))
-        fx = 0.5 * width / np.tan(0.5 * fov)
-        cameras.append(
-            Camera(
-                camera_id=f"cam{i}",
-                width=int(width),
-                height=int(height_px),
-                fx=float(fx),
-                fy=float(fx),
-                cx=0.5 * width,
-                cy=0.5 * height_px,
-                world_T_camera=look_at(position, target, roll=rng.normal(0.0, np.deg2rad(3.0))),
-            )
-        )
-    return cameras
+
+def virtual_camera(pelvis_camera: np.ndarray, body_box: np.ndarray, camera: Camera) -> np.ndarray:
+    """(3,) float32 (tx, ty, tz) of the body in the virtual crop camera (see module docstring)."""
+    width, height = max(body_box[2] - body_box[0], 1.0), max(body_box[3] - body_box[1], 1.0)
+    crop_h = max(height, width / 0.75)
+    crop_w = 0.75 * crop_h
+    center = 0.5 * (body_box[:2] + body_box[2:])
+    pelvis_uv = camera.project(pelvis_camera)
+    u_crop = (pelvis_uv[0] - (center[0] - 0.5 * crop_w)) * CROP_SIZE[0] / crop_w
+    v_crop = (pelvis_uv[1] - (center[1] - 0.5 * crop_h)) * CROP_SIZE[1] / crop_h
+    tz = VIRTUAL_FOCAL * max(pelvis_camera[2], 0.1) * crop_h / (camera.fy * CROP_SIZE[1])
+    return np.array([(u_crop - VIRTUAL_PRINCIPAL[0]) * tz / VIRTUAL_FOCAL,
+                     (v_crop - VIRTUAL_PRINCIPAL[1]) * tz / VIRTUAL_FOCAL, tz], np.float32)

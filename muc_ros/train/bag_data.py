@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections import defaultdict
 from typing import Dict, Iterator, List, Tuple
 
-from muc_ros.types import BodyGroundTruth, ViewEstimate
+from muc_ros.geometry.types import BodyGroundTruth, ViewEstimate
 
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
 TRUTH_TYPE = "muc_msgs/msg/BodyGroundTruth"

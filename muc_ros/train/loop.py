@@ -24,15 +24,15 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from muc_ros.fusion.config import TrainConfig
 from muc_ros.fusion.data import FusionTensors, tensors_from_pairs, tensors_from_samples
-from muc_ros.fusion.kinematics import forward_kinematics
-from muc_ros.fusion.losses import full_pose, joint2d_loss, jrn_loss, smplx_loss, surface_loss
 from muc_ros.fusion.model import MucFusion, read_checkpoint, save_checkpoint
 from muc_ros.fusion.pipeline import fuse_batch
 from muc_ros.fusion.surface import SurfaceMaps
 from muc_ros.sim.noise import NoiseModel
 from muc_ros.sim.tokens import token_shapes as sim_token_shapes
+from muc_ros.train.config import TrainConfig
+from muc_ros.train.kinematics import forward_kinematics
+from muc_ros.train.losses import full_pose, joint2d_loss, jrn_loss, smplx_loss, surface_loss
 
 STAGES = ("jrn", "srn")
 
@@ -108,7 +108,7 @@ class Trainer:
         return out
 
     def _from_bags(self, paths) -> FusionTensors:
-        from muc_ros.fusion.bag_data import pairs_from_bag
+        from muc_ros.train.bag_data import pairs_from_bag
 
         pairs = [p for path in paths for p in pairs_from_bag(path)]
         max_views = max(len(views) for views, _ in pairs) if pairs else 1

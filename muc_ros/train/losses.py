@@ -9,7 +9,7 @@ from typing import Dict
 
 import torch
 
-from muc_ros.fusion.kinematics import forward_kinematics
+from muc_ros.train.kinematics import forward_kinematics
 
 _TARGET_FLOOR = 0.05  # keeps a joint that is the farthest in every view from a 0/0 target
 BODY_JOINTS_IN_55 = slice(1, 22)

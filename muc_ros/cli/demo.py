@@ -17,7 +17,7 @@ from typing import Dict, List
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
-from muc_ros.cli_options import add_threads_option, set_threads
+from muc_ros.cli.options import add_threads_option, set_threads
 
 METRIC_NAMES = {"pa_mpjpe": "PA-MPJPE", "mpjpe": "MPJPE", "pa_mpvpe": "PA-MPVPE",
                 "pa_mpvpe_hands": "PA-MPVPE hands", "pa_mpvpe_face": "PA-MPVPE face"}
@@ -50,7 +50,7 @@ def metrics_by_cameras(recording: Path, pipeline, body_model) -> Dict[str, Dict[
     """
     from itertools import combinations
 
-    from muc_ros.bag.metrics import params_errors
+    from muc_ros.eval.body_metrics import params_errors
 
     views, truth, cameras = _read_recording(recording)
     stamps = [s for s in sorted(views) if s in truth and len(views[s]) == len(cameras)]
@@ -120,10 +120,10 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
 def run_demo(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from muc_ros.bag.replay import replay_bag
-    from muc_ros.bag.replay_command import summary_lines
-    from muc_ros.bag.sim_bag import write_sim_bag
+    from muc_ros.cli.replay import summary_lines
+    from muc_ros.core.replay import replay_bag
     from muc_ros.fusion.pipeline import FusionPipeline
+    from muc_ros.sim.sim_bag import write_sim_bag
 
     set_threads(args)
     out = Path(args.out)

@@ -7,9 +7,9 @@ from typing import Dict, List, Sequence
 import numpy as np
 import torch
 
+from muc_ros.body.body_io import run_body
 from muc_ros.eval.metrics import mpjpe, pa_mpjpe, pa_mpvpe
-from muc_ros.fusion.body_io import run_body
-from muc_ros.types import BodyGroundTruth, FusedBody, SmplxParams
+from muc_ros.geometry.types import BodyGroundTruth, FusedBody, SmplxParams
 
 METRICS = ("mpjpe", "pa_mpjpe", "pa_mpvpe", "pa_mpvpe_hands", "pa_mpvpe_face")
 BATCH = 128

@@ -1,7 +1,7 @@
 """The `muc-ros` command: one entry point, one sub-command per job.
 
-Each sub-command lives beside the code it drives, in a module with
-`add_parser(subparsers) -> None` that registers itself and sets `func(args) -> int`.
+Each sub-command is a module with `add_parser(subparsers) -> None` that registers itself and sets
+`func(args) -> int`: here in cli/, or in ros/ (check, run) and bench/ where they need those floors.
 """
 
 from __future__ import annotations
@@ -15,17 +15,17 @@ from muc_ros import __version__
 
 # Modules that register sub-commands, in the order `muc-ros --help` lists them.
 COMMAND_MODULES = [
-    "muc_ros.demo",
+    "muc_ros.cli.demo",
     "muc_ros.ros.check",
     "muc_ros.ros.bringup",
     "muc_ros.bench.cli",
-    "muc_ros.bag.sim_command",
-    "muc_ros.bag.replay_command",
-    "muc_ros.bag.bag_command",
-    "muc_ros.fusion.train_command",
-    "muc_ros.eval.eval_command",
-    "muc_ros.encoder.smplerx.check_command",
-    "muc_ros.body.cli",
+    "muc_ros.cli.sim",
+    "muc_ros.cli.replay",
+    "muc_ros.cli.bag",
+    "muc_ros.cli.train",
+    "muc_ros.cli.eval",
+    "muc_ros.cli.smplerx_check",
+    "muc_ros.cli.body",
 ]
 
 

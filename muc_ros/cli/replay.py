@@ -7,7 +7,7 @@ import sys
 from typing import Any, Dict, List
 
 from muc_ros.bag.io import BagError
-from muc_ros.cli_options import add_threads_option, positive_int, set_threads
+from muc_ros.cli.options import add_threads_option, positive_int, set_threads
 
 
 def _parameter(text: str) -> tuple:
@@ -21,7 +21,7 @@ def _parameter(text: str) -> tuple:
 
 
 def collect_params(args: argparse.Namespace) -> Dict[str, Any]:
-    from muc_ros.bag.replay import load_params_file
+    from muc_ros.core.replay import load_params_file
 
     params: Dict[str, Any] = load_params_file(args.params_file) if args.params_file else {}
     params.update(dict(args.param or []))
@@ -45,8 +45,8 @@ def summary_lines(result) -> List[str]:
 def run_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from muc_ros.bag.replay import REPLAY_WORKERS, replay_bag
-    from muc_ros.ros.params import ParameterError
+    from muc_ros.core.params import ParameterError
+    from muc_ros.core.replay import REPLAY_WORKERS, replay_bag
 
     set_threads(args)
     try:
@@ -64,7 +64,7 @@ def run_replay(args: argparse.Namespace) -> int:
         return 1
     print("\n".join(summary_lines(result)))
     if result.ground_truth:
-        from muc_ros.bag.metrics import metric_table
+        from muc_ros.eval.body_metrics import metric_table
 
         print("\n".join(metric_table(result.bodies, result.ground_truth, result.body_model)))
     return 0

@@ -6,7 +6,7 @@ from typing import Dict, Sequence
 
 import torch
 
-from muc_ros.types import SmplxParams, stack_params
+from muc_ros.geometry.types import SmplxParams, stack_params
 
 BODY_ARGS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "leye_pose",
              "reye_pose", "betas", "expression", "transl")

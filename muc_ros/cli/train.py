@@ -19,8 +19,8 @@ carry their config and the muc_ros version; <output>/fusion.pt is the final one,
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from muc_ros.fusion.config import load_train_config
-    from muc_ros.fusion.train import Trainer
+    from muc_ros.train.config import load_train_config
+    from muc_ros.train.loop import Trainer
 
     try:
         config = load_train_config(args.config)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from muc_ros.cli_options import add_threads_option, set_threads
+from muc_ros.cli.options import add_threads_option, set_threads
 
 _EPILOG = """\
 examples:
@@ -27,7 +27,7 @@ def _test_data(args: argparse.Namespace, body, model):
     from muc_ros.sim.tokens import token_shapes
 
     if args.bags:
-        from muc_ros.fusion.bag_data import pairs_from_bag
+        from muc_ros.train.bag_data import pairs_from_bag
 
         pairs = [p for path in args.bags for p in pairs_from_bag(path)]
         usable = [(views[:args.cameras], gt) for views, gt in pairs if len(views) >= args.cameras]

@@ -23,7 +23,7 @@ def image_size(text: str) -> Tuple[int, int]:
 def run_sim(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from muc_ros.bag.sim_bag import write_sim_bag
+    from muc_ros.sim.sim_bag import write_sim_bag
 
     frames = max(1, int(round(args.seconds * args.fps)))
     try:

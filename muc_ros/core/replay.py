@@ -1,7 +1,7 @@
 """Offline replay: the live pipeline (encoders, synchroniser, fusion) run over a bag, no DDS.
 
 Messages are taken in log-time order and go through the fusion node's own core
-(muc_ros.ros.fusion_core.FusionCore: validation, synchroniser, FusionPipeline, smoothing, output
+(muc_ros.core.fusion_core.FusionCore: validation, synchroniser, FusionPipeline, smoothing, output
 rate limits) with the bag's log time as the clock, where the live node uses its node clock. Unlike
 the node, which fuses each set as it completes, replay fuses the sets in batches (FusionCore
 batch_size; FusionPipeline.fuse_prepared): several times the throughput, the same outputs in the same
@@ -25,12 +25,12 @@ import numpy as np
 import yaml
 
 from muc_ros.bag import convert as C
-from muc_ros.bag.background import BackgroundCalls
 from muc_ros.bag.io import DEFAULT_QOS, BagError, BagReader, BagWriter, TopicSummary
-from muc_ros.ros.diagnostics import NodeStats
-from muc_ros.ros.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
-from muc_ros.ros.params import FUSION_PARAMS, ParameterError, validate_fusion
-from muc_ros.types import BodyGroundTruth, BodyMesh, FusedBody, ImageFrame, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.core.background import BackgroundCalls
+from muc_ros.core.diagnostics import NodeStats
+from muc_ros.core.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
+from muc_ros.core.params import FUSION_PARAMS, ParameterError, validate_fusion
+from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ImageFrame, InvalidInput, ViewEstimate
 
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
@@ -155,7 +155,7 @@ class _OutputQueue:
         self.calls.submit(self.writer.write, topic, log_time_ns, bytes(data))  # a copy: the reader's buffer moves on
 
     def write_converted(self, topic: str, log_time_ns: int, to_msg: Callable[[Any], Any], value: Any) -> None:
-        """BagWriter.write_msg(to_msg(value)): value (a muc_ros.types object) converted on the worker too."""
+        """BagWriter.write_msg(to_msg(value)): value (a muc_ros.geometry.types object) converted on the worker too."""
         self.calls.submit(lambda: self.writer.write_msg(topic, log_time_ns, to_msg(value)))
 
     def write_built(self, topic: str, log_time_ns: int, build: Callable[[], bytes]) -> None:
@@ -197,7 +197,7 @@ class _ImageEncoder:
 
     def _backend_for(self):
         if self._backend is None:
-            from muc_ros.encoder.base import create_backend
+            from muc_ros.core.backends import create_backend
 
             options: Dict[str, Any] = {}
             if self.backend_name in ("simulated", "landmarks"):  # both take the rig's CameraInfo intrinsics
@@ -225,7 +225,7 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
                batch_size: int = REPLAY_BATCH, workers: int = REPLAY_WORKERS) -> ReplayResult:
     """Run the fusion node's pipeline over the bag at `in_path`; write `out_path` (directory or .mcap).
 
-    params: fusion node parameters (muc_ros.ros.params.FUSION_PARAMS names) over their defaults.
+    params: fusion node parameters (muc_ros.core.params.FUSION_PARAMS names) over their defaults.
     pipeline: a FusionPipeline (default: created from params as the node creates it); its body model
     poses the smoothed mesh and colours the markers.
     inputs: 'views' (fuse the ViewEstimate topics), 'images' (run the encoder on the Image topics

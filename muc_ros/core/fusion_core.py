@@ -17,10 +17,10 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Protocol, Sequenc
 
 import numpy as np
 
+from muc_ros.core.diagnostics import NodeStats, StatusReport
 from muc_ros.fusion.smoothing import OneEuroConfig, SmplxSmoother
-from muc_ros.ros.diagnostics import NodeStats, StatusReport
+from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
-from muc_ros.types import BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.viz.cdr import marker_array_cdr
 from muc_ros.viz.markers import MeshLayout, body_markers
 
@@ -61,7 +61,7 @@ class FusionSettings:
 
     @classmethod
     def from_params(cls, p: Dict[str, Any]) -> "FusionSettings":
-        """From validated parameter values (muc_ros.ros.params.validate_fusion)."""
+        """From validated parameter values (muc_ros.core.params.validate_fusion)."""
         topics = list(p["view_topics"])
         ids = list(p["camera_ids"]) if p["camera_ids"] != [""] else [""] * len(topics)
 
@@ -339,7 +339,7 @@ def _markers_cdr(vertices: np.ndarray, layout: MeshLayout, joints: np.ndarray, f
 
 def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:
     """(pose_body, vertex_region (V,), parents (J,)) of a muc_ros.body BodyModel."""
-    from muc_ros.fusion.body_io import run_body
+    from muc_ros.body.body_io import run_body
 
     def pose_body(params: SmplxParams):
         out = run_body(model, [params])

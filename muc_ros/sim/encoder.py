@@ -17,14 +17,14 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from muc_ros.body.body_io import run_body
 from muc_ros.encoder.base import EncoderBackend
-from muc_ros.sim.cameras import Camera
+from muc_ros.geometry.cameras import Camera
+from muc_ros.geometry.types import ImageFrame, InvalidInput, ViewEstimate
 from muc_ros.sim.noise import NoiseModel
 from muc_ros.sim.scene import rest_pelvis
 from muc_ros.sim.tokens import TokenCode, token_shapes
 from muc_ros.sim.views import ENCODER_NAME, ENCODER_VERSION, simulate_views
-from muc_ros.fusion.body_io import run_body
-from muc_ros.types import ImageFrame, InvalidInput, ViewEstimate
 
 DEFAULT_HFOV_DEG = 60.0
 

@@ -13,7 +13,7 @@ from typing import List
 import torch
 
 from muc_ros.body.skeleton import PARENTS, kinematic_levels
-from muc_ros.fusion.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 _LEVELS: List[List[int]] = kinematic_levels(PARENTS)
 

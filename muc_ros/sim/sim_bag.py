@@ -56,10 +56,10 @@ def write_sim_bag(out: Path | str, num_cameras: int = 4, seconds: float = 5.0, f
     camera info (a ViewEstimate-only bag for fusion benchmarks).
     """
     from muc_ros.body import load_body_model
-    from muc_ros.encoder.simulated import SimulatedEncoder
-    from muc_ros.fusion.body_io import run_body
+    from muc_ros.body.body_io import run_body
+    from muc_ros.geometry.types import ImageFrame
+    from muc_ros.sim.encoder import SimulatedEncoder
     from muc_ros.sim.scene import make_sequence
-    from muc_ros.types import ImageFrame
 
     if num_cameras < 1 or seconds <= 0 or fps <= 0 or min(image_size) < 8:
         raise ValueError(f"sim: need cameras >= 1, seconds > 0, fps > 0, image size >= 8x8; got cameras={num_cameras}, "

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 
-from muc_ros.encoder.base import backend_names
+from muc_ros.core.backends import backend_names
 
 
 class ParameterError(ValueError):

@@ -11,9 +11,9 @@ from typing import Callable, List, Optional
 
 import numpy as np
 
+from muc_ros.core.diagnostics import NodeStats
 from muc_ros.encoder.base import EncoderBackend
-from muc_ros.ros.diagnostics import NodeStats
-from muc_ros.types import BodyGroundTruth, ImageFrame, InvalidInput, ViewEstimate
+from muc_ros.geometry.types import BodyGroundTruth, ImageFrame, InvalidInput, ViewEstimate
 
 
 class EncoderCore:

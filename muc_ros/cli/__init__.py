@@ -1,0 +1,1 @@
+"""The `muc-ros` command and its sub-commands, on top of everything."""

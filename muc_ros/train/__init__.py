@@ -1,0 +1,1 @@
+"""Training the fusion networks: datasets, losses, the training loop and its config."""
