@@ -57,12 +57,12 @@ fi
 step "patch the message wheels' CMake exports to this interpreter"
 "$PY" scripts/patch_ros_cmake.py "$VENV"
 
-step "build and install msg_defs/muc_msgs into the venv"
-h=$(hash_of msg_defs/muc_msgs/CMakeLists.txt msg_defs/muc_msgs/package.xml msg_defs/muc_msgs/msg/*.msg)
+step "build and install muc_msgs into the venv"
+h=$(hash_of muc_msgs/CMakeLists.txt muc_msgs/package.xml muc_msgs/msg/*.msg)
 if ! stamp_ok msgs "$h" || ! "$PY" -c "import muc_msgs.msg" 2>/dev/null; then
   export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
   rm -rf build/muc_msgs; mkdir -p build
-  cmake -S msg_defs/muc_msgs -B build/muc_msgs -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
+  cmake -S muc_msgs -B build/muc_msgs -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
         -DPython3_EXECUTABLE="$PY" -DCMAKE_INSTALL_PREFIX="$VENV" > build/muc_msgs.cmake.log 2>&1 \
     || { tail -30 build/muc_msgs.cmake.log; false; }
   cmake --build build/muc_msgs -j "$(nproc)" > build/muc_msgs.build.log 2>&1 \
@@ -72,9 +72,9 @@ if ! stamp_ok msgs "$h" || ! "$PY" -c "import muc_msgs.msg" 2>/dev/null; then
 fi
 
 step "install muc_ros (editable)"
-h=$(hash_of setup.py setup.cfg package.xml)
+h=$(hash_of muc_ros/setup.py muc_ros/setup.cfg muc_ros/package.xml)
 if ! stamp_ok muc_ros "$h"; then
-  "$PY" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+  "$PY" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e muc_ros
   stamp_set muc_ros "$h"
 fi
 # setup.cfg puts console scripts under lib/muc_ros (where `ros2 run` looks); expose the CLI on PATH

@@ -12,7 +12,7 @@ from typing import Iterator
 import pytest
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
-MSG_DIR = REPO_ROOT / "msg_defs" / "muc_msgs" / "msg"
+MSG_DIR = REPO_ROOT / "muc_msgs" / "msg"
 
 _domain_counter = [0]
 #: ROS domain ids the graph tests use (0, the usual default, stays the users')

@@ -84,4 +84,4 @@ def test_config_validation(tmp_path):
     path.write_text(yaml.safe_dump({"data": {"noise": {"not_a_knob": 1}}}))
     with pytest.raises(ValueError, match="not_a_knob"):
         load_train_config(str(path))
-    assert load_train_config("config/train_default.yaml").model.task_tokens == (31, 32)
+    assert load_train_config("muc_ros/config/train_default.yaml").model.task_tokens == (31, 32)

@@ -16,6 +16,7 @@ FLOORS = ("geometry", "viz", "body", "sync", "bag", "encoder", "fusion", "sim", 
           "bench", "cli")
 ROS_EDGE = {"rclpy", "rcl_interfaces", "rosgraph_msgs", "std_msgs", "sensor_msgs", "geometry_msgs",
             "visualization_msgs", "diagnostic_msgs", "builtin_interfaces", "muc_msgs", "tf2_msgs", "hri_msgs"}
+NOT_FLOORS = ("__init__.py", "setup.py")  # setup.py belongs to the ROS package that shares this folder
 MODULE_STRING = re.compile(r"""["']muc_ros\.(\w+)[\w.]*(?::\w+)?["']""")
 
 
@@ -55,7 +56,7 @@ def _modules() -> Iterator[Path]:
 
 def test_every_subpackage_has_a_floor() -> None:
     floors = {p.name if p.is_dir() else p.stem for p in PACKAGE.iterdir()
-              if (p.is_dir() and (p / "__init__.py").exists()) or (p.suffix == ".py" and p.name != "__init__.py")}
+              if (p.is_dir() and (p / "__init__.py").exists()) or (p.suffix == ".py" and p.name not in NOT_FLOORS)}
     assert floors <= set(FLOORS), f"subpackages without a floor in FLOORS: {sorted(floors - set(FLOORS))}"
 
 

@@ -163,7 +163,7 @@ def test_encoder_node_pairs_images_with_ground_truth_and_survives_bad_input(tmp_
 
 def test_bringup_starts_every_node_and_stops_cleanly_on_sigterm(tmp_path, ros_domain_env):
     config = tmp_path / "muc.yaml"
-    text = (Path(__file__).resolve().parents[1] / "config" / "muc.yaml").read_text()
+    text = (Path(__file__).resolve().parents[1] / "muc_ros" / "config" / "muc.yaml").read_text()
     config.write_text(text.replace("fusion_mode: jrn+srn ", "fusion_mode: average "))
     with ProcessGroup(tmp_path) as g:
         proc = g.start("run", [PY, "-m", "muc_ros.cli.main", "run", "--config", str(config)], ros_domain_env)

@@ -1,4 +1,4 @@
-"""Node parameters: validation messages, config/muc.yaml documents them all, bringup layout, exit codes."""
+"""Node parameters: validation messages, muc_ros/config/muc.yaml documents them all, bringup layout, exit codes."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import yaml
 from muc_ros.core.params import ENCODER_PARAMS, FUSION_PARAMS, ParameterError, validate, validate_fusion
 from muc_ros.ros.bringup import ENCODER, FUSION, NodeEntry, read_layout
 
-CONFIG = Path(__file__).resolve().parents[1] / "config" / "muc.yaml"
+CONFIG = Path(__file__).resolve().parents[1] / "muc_ros" / "config" / "muc.yaml"
 
 
 def defaults(specs):

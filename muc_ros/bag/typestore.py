@@ -2,7 +2,7 @@
 
 muc_msgs' .msg files are read from the installed interface package (`<prefix>/share/muc_msgs/msg`,
 the definitions rclpy serialises with) and, failing that, from the source tree
-(`msg_defs/muc_msgs/msg`). Types of other packages that the Jazzy store lacks are loaded on demand
+(`muc_msgs/msg`). Types of other packages that the Jazzy store lacks are loaded on demand
 from `share/<package>/msg/<Type>.msg` under AMENT_PREFIX_PATH, as rosbag2 does when it records.
 """
 
@@ -20,7 +20,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 MUC_PACKAGE = "muc_msgs"
-SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / "msg_defs" / MUC_PACKAGE / "msg"
+SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / MUC_PACKAGE / "msg"
 
 _TYPE_NAME = re.compile(r"^[A-Za-z][\w]*/(msg/)?[A-Za-z][\w]*$")
 

@@ -7,9 +7,9 @@ import sys
 
 _EPILOG = """\
 examples:
-  muc-ros train --config config/train_default.yaml            # the shipped CPU recipe (~25 min, 2 cores)
-  muc-ros train --config config/train_default.yaml --resume   # continue from <output>/last.pt
-  muc-ros train --config config/train_bags.yaml               # your own recorded multi-view bags
+  muc-ros train --config muc_ros/config/train_default.yaml            # the shipped CPU recipe (~25 min, 2 cores)
+  muc-ros train --config muc_ros/config/train_default.yaml --resume   # continue from <output>/last.pt
+  muc-ros train --config muc_ros/config/train_bags.yaml               # your own recorded multi-view bags
 
 The config names the data (simulator or bags with ViewEstimate topics + a ground_truth topic), the
 model sizes, and per stage the epochs, batch size, Adam learning rate and loss weights. Checkpoints
@@ -43,7 +43,7 @@ def run_train(args: argparse.Namespace) -> int:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train the fusion networks (JRN + SRN) from a YAML config",
                        description=__doc__, epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", required=True, help="training YAML (see config/train_default.yaml)")
+    p.add_argument("--config", required=True, help="training YAML (see muc_ros/config/train_default.yaml)")
     p.add_argument("--resume", action="store_true", help="continue from <output>/last.pt")
     p.add_argument("--output", help="override the config's output folder")
     p.add_argument("--threads", type=int, help="override the config's torch thread count")

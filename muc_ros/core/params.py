@@ -1,6 +1,6 @@
 """Node parameters: names, defaults, descriptions and validation, as plain data (no rclpy).
 
-The nodes declare exactly these (muc_ros.ros.node_params), config/muc.yaml documents each one, and
+The nodes declare exactly these (muc_ros.ros.node_params), muc_ros/config/muc.yaml documents each one, and
 a value that fails its check stops the node at start with the parameter's name and what is allowed.
 """
 

@@ -1,6 +1,6 @@
 """Plain data carried between the layers: no rclpy, no torch, numpy only.
 
-These mirror the muc_msgs messages field for field (msg_defs/muc_msgs/msg/*.msg), so converting at
+These mirror the muc_msgs messages field for field (muc_msgs/msg/*.msg), so converting at
 the edges (ros/ for rclpy, bag/ for rosbags/mcap) is a flat copy. Every array is float32 unless said
 otherwise; rotations are axis-angle in radians, lengths in metres. Stamps are integer nanoseconds.
 """

@@ -1,9 +1,9 @@
-"""`muc-ros run --config config/muc.yaml`: bring up the encoder nodes and the fusion node.
+"""`muc-ros run --config muc_ros/config/muc.yaml`: bring up the encoder nodes and the fusion node.
 
 The config is an ordinary ROS 2 parameter file. Every entry named `/<namespace>/encoder_node`
 (no wildcard) starts one encoder node in that namespace; the `fusion_node` entry starts the fusion
 node. Wildcard entries (`/**/encoder_node`, `/**`) only supply shared parameters. The same file works
-with `ros2 run muc_ros <node> --ros-args -r __ns:=/cam0 --params-file config/muc.yaml`.
+with `ros2 run muc_ros <node> --ros-args -r __ns:=/cam0 --params-file muc_ros/config/muc.yaml`.
 """
 
 from __future__ import annotations
@@ -119,11 +119,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "run", help="bring up the encoder nodes and the fusion node from a parameter file",
         description="Start one encoder node per '/<ns>/encoder_node' entry of the ROS 2 parameter file and "
                     "the 'fusion_node' entry, in one process (default) or one process per node. Stops "
-                    "cleanly on Ctrl-C and SIGTERM. Every parameter is documented in config/muc.yaml.",
-        epilog="example:\n  muc-ros run --config config/muc.yaml\n"
+                    "cleanly on Ctrl-C and SIGTERM. Every parameter is documented in muc_ros/config/muc.yaml.",
+        epilog="example:\n  muc-ros run --config muc_ros/config/muc.yaml\n"
                "  ros2 topic echo /fused_body   # in a full ROS install",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", default="config/muc.yaml", help="ROS 2 parameter file (default: %(default)s)")
+    p.add_argument("--config", default="muc_ros/config/muc.yaml", help="ROS 2 parameter file (default: %(default)s)")
     p.add_argument("--processes", action="store_true", help="one OS process per node instead of one for all")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warn", "error"),
                    help="ROS log level (default: %(default)s)")

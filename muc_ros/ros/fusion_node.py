@@ -1,10 +1,10 @@
 """Fusion node: N ViewEstimate topics -> fused_body, mesh, markers, /diagnostics.
 
-    ros2 run muc_ros fusion_node --ros-args --params-file config/muc.yaml
+    ros2 run muc_ros fusion_node --ros-args --params-file muc_ros/config/muc.yaml
     fusion_node --ros-args -p view_topics:="[cam0/view_estimate, cam1/view_estimate]"
 
 A thin adapter around muc_ros.core.fusion_core.FusionCore: parameters in, messages converted at
-the edge, outputs published as CDR bytes. See config/muc.yaml for every parameter.
+the edge, outputs published as CDR bytes. See muc_ros/config/muc.yaml for every parameter.
 """
 
 from __future__ import annotations

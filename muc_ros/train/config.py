@@ -1,7 +1,7 @@
-"""Training configuration (`muc-ros train --config config/<file>.yaml`), validated on load.
+"""Training configuration (`muc-ros train --config muc_ros/config/<file>.yaml`), validated on load.
 
 Unknown keys are errors (a typo must not silently train the wrong thing). Defaults follow the
-paper where it says something (Adam, lr 3e-5); see config/train_default.yaml for the shipped CPU
+paper where it says something (Adam, lr 3e-5); see muc_ros/config/train_default.yaml for the shipped CPU
 configuration and why it uses a larger learning rate.
 """
 

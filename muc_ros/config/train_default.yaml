@@ -1,6 +1,6 @@
 # Training recipe of the shipped fusion checkpoint (muc_ros/data/fusion_default.pt).
-#   muc-ros train --config config/train_default.yaml            (~17 min of CPU time on 2 cores; see the model card)
-#   muc-ros train --config config/train_default.yaml --resume   (continue from <output>/last.pt)
+#   muc-ros train --config muc_ros/config/train_default.yaml            (~17 min of CPU time on 2 cores; see the model card)
+#   muc-ros train --config muc_ros/config/train_default.yaml --resume   (continue from <output>/last.pt)
 # The final checkpoint is <output>/fusion.pt; copy it to muc_ros/data/fusion_default.pt to ship it.
 seed: 0
 output: runs/fusion_default
@@ -8,7 +8,7 @@ threads: 2                   # torch threads (this machine: 2 shared cores)
 body_model_path: null        # null: the embedded model; or a folder / SMPLX_NEUTRAL.npz
 
 data:
-  source: simulator          # simulator | bags (see config/train_bags.yaml)
+  source: simulator          # simulator | bags (see muc_ros/config/train_bags.yaml)
   train_samples: 5000        # independent multi-view samples (random body, shape, rig)
   val_samples: 300
   num_cameras: 6             # views per sample; each batch keeps a random subset of 1..6

@@ -1,6 +1,6 @@
 # Training recipe of the fusion checkpoint for the "landmarks" encoder (muc_ros/data/fusion_landmarks.pt).
-#   muc-ros train --config config/train_landmarks.yaml            (~6 min on 1 CPU core)
-#   muc-ros train --config config/train_landmarks.yaml --resume   (continue from <output>/last.pt)
+#   muc-ros train --config muc_ros/config/train_landmarks.yaml            (~6 min on 1 CPU core)
+#   muc-ros train --config muc_ros/config/train_landmarks.yaml --resume   (continue from <output>/last.pt)
 # The final checkpoint is <output>/fusion.pt; copy it to muc_ros/data/fusion_landmarks.pt to ship it.
 #
 # Views come from the landmark view model (muc_ros/sim/landmark_views.py): synthetic BlazePose

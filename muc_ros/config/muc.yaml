@@ -1,9 +1,9 @@
 # muc_ros node parameters: an ordinary ROS 2 parameter file.
 #
-#   muc-ros run --config config/muc.yaml               # 4 encoders + fusion, one process
-#   muc-ros run --config config/muc.yaml --processes   # one process per node
-#   ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 --params-file config/muc.yaml
-#   ros2 run muc_ros fusion_node --ros-args --params-file config/muc.yaml
+#   muc-ros run --config muc_ros/config/muc.yaml               # 4 encoders + fusion, one process
+#   muc-ros run --config muc_ros/config/muc.yaml --processes   # one process per node
+#   ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 --params-file muc_ros/config/muc.yaml
+#   ros2 run muc_ros fusion_node --ros-args --params-file muc_ros/config/muc.yaml
 #
 # `muc-ros run` starts one encoder node per "/<namespace>/encoder_node" entry and the fusion node of
 # the "/fusion_node" entry; wildcard entries ("/**/encoder_node") only hold shared values. Every

@@ -1,11 +1,30 @@
-"""ament_python package muc_ros (works with plain pip and with colcon)."""
+"""ament_python package muc_ros (works with plain pip and with colcon).
+
+This folder is both the ROS package (package.xml, setup.py, setup.cfg, resource/, config/) and the
+Python package `muc_ros` itself, so colcon finds it beside `muc_msgs/` at the repository root. The
+link `src/muc_ros -> ..` gives setuptools the usual `src` layout of that same folder, which every
+install mode understands: pip (editable or not), `colcon build` and `colcon build --symlink-install`
+(whose `setup.py develop` can only put a folder that *contains* `muc_ros` on the path).
+"""
 
 import glob
 import os
 
 from setuptools import find_packages, setup
+from setuptools.command.build_py import build_py
 
 PACKAGE = "muc_ros"
+HERE = os.path.dirname(os.path.abspath(__file__))
+# files of the ROS package that sit in the import package's folder but are not modules of it
+NOT_MODULES = ("setup",)
+
+
+class BuildPyWithoutPackageFiles(build_py):
+    """build_py that leaves setup.py out of the installed `muc_ros` package."""
+
+    def find_package_modules(self, package, package_dir):
+        modules = super().find_package_modules(package, package_dir)
+        return [m for m in modules if not (m[0] == PACKAGE and m[1] in NOT_MODULES)]
 
 
 def package_data_files() -> list:
@@ -14,15 +33,14 @@ def package_data_files() -> list:
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ]
-    configs = sorted(glob.glob("config/*"))
+    configs = sorted(glob.glob("muc_ros/config/*"))
     if configs:
         files.append((f"share/{PACKAGE}/config", configs))
     return files
 
 
 def read_version() -> str:
-    here = os.path.dirname(os.path.abspath(__file__))
-    with open(os.path.join(here, PACKAGE, "__init__.py"), encoding="utf-8") as f:
+    with open(os.path.join(HERE, "__init__.py"), encoding="utf-8") as f:
         for line in f:
             if line.startswith("__version__"):
                 return line.split("=")[1].strip().strip('"')
@@ -32,10 +50,12 @@ def read_version() -> str:
 setup(
     name=PACKAGE,
     version=read_version(),
-    packages=find_packages(exclude=["test", "test.*"]),
+    package_dir={"": "src"},
+    packages=find_packages(where="src"),
     package_data={PACKAGE: ["data/*", "data/**/*"]},
     include_package_data=True,
     data_files=package_data_files(),
+    cmdclass={"build_py": BuildPyWithoutPackageFiles},
     install_requires=["setuptools"],
     zip_safe=False,
     maintainer="muc_ros developers",

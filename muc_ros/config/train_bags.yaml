@@ -1,5 +1,5 @@
 # Train the fusion on your own multi-view recordings (e.g. RICH or Human3.6M run through an encoder).
-#   muc-ros train --config config/train_bags.yaml
+#   muc-ros train --config muc_ros/config/train_bags.yaml
 # Each bag holds the encoders' muc_msgs/ViewEstimate topics (one per camera) and a
 # muc_msgs/BodyGroundTruth topic; views are matched to the ground truth of the same header stamp.
 # model.task_tokens / hand_tokens must be the token shapes your encoder publishes.
