@@ -12,7 +12,8 @@ import torch
 from muc_ros.body import JOINT_NAMES, PARENTS, BodyModel, load_body_model
 from muc_ros.body.embedded import embedded_model_path, write_full_size_model
 from muc_ros.body.fixed_matmul import fixed_product, pack
-from muc_ros.body.lbs import KinematicTree, axis_angle_to_matrix
+from muc_ros.body.lbs import KinematicTree
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from muc_ros.body.render import intrinsics, look_at_camera, project, render_mesh
+from muc_ros.body.render import project, render_mesh
+from muc_ros.geometry.cameras import MODEL_UP, fov_intrinsics, inverse_pose, look_at
 
 
 def _quad(z: float, half: float):
@@ -14,7 +15,7 @@ def _quad(z: float, half: float):
 
 
 def test_projection_and_fill():
-    K = intrinsics(64, 48, 60)
+    K = fov_intrinsics(64, 48, 60)
     assert np.allclose(project(np.array([[0.0, 0.0, 2.0]]), K), [[32, 24]])
     v, f = _quad(2.0, 0.2)
     img = render_mesh(v, f, K, (48, 64), color=(0, 0, 200))
@@ -23,7 +24,7 @@ def test_projection_and_fill():
 
 
 def test_nearer_surface_wins():
-    K = intrinsics(64, 48, 60)
+    K = fov_intrinsics(64, 48, 60)
     far_v, far_f = _quad(3.0, 0.6)
     near_v, near_f = _quad(1.5, 0.1)
     v = np.concatenate([near_v, far_v])
@@ -34,7 +35,7 @@ def test_nearer_surface_wins():
 
 
 def test_back_faces_are_culled_unless_asked():
-    K = intrinsics(64, 48, 60)
+    K = fov_intrinsics(64, 48, 60)
     v, f = _quad(2.0, 0.2)
     back = f[:, ::-1]
     assert render_mesh(v, back, K, (48, 64)).sum() == 0
@@ -42,7 +43,7 @@ def test_back_faces_are_culled_unless_asked():
 
 
 def test_behind_camera_is_skipped_and_alpha_blends():
-    K = intrinsics(64, 48, 60)
+    K = fov_intrinsics(64, 48, 60)
     v, f = _quad(-1.0, 0.2)
     assert render_mesh(v, f, K, (48, 64)).sum() == 0
     v, f = _quad(2.0, 0.2)
@@ -52,7 +53,8 @@ def test_behind_camera_is_skipped_and_alpha_blends():
 
 
 def test_look_at_puts_target_in_front():
-    R, t = look_at_camera((0, 0, 0), (0, 0, 3))
+    camera_T_model = inverse_pose(look_at((0, 0, 3), (0, 0, 0), up=MODEL_UP))
+    R, t = camera_T_model[:3, :3], camera_T_model[:3, 3]
     p = R @ np.zeros(3) + t
     assert np.allclose(p, [0, 0, 3]) and np.allclose(R @ R.T, np.eye(3))
     up = R @ np.array([0.0, 1.0, 0.0]) + t

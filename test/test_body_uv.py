@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from muc_ros.body import load_body_model
-from muc_ros.body.lbs import axis_angle_to_matrix
 from muc_ros.body.uv import UVLayoutError, UVNormalMapper, rasterize_uv, read_uv_obj, vertex_normals
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 
 @pytest.fixture(scope="module")

@@ -1,11 +1,11 @@
-"""The shared pieces of the landmark fits (solver.py): SO(3) log map, Kabsch, block writes, LM loop."""
+"""The shared pieces of the landmark fits: SO(3) log map (geometry.rotations), Kabsch, block writes, LM loop."""
 
 from __future__ import annotations
 
 import torch
 
-from muc_ros.encoder.landmarks.solver import kabsch_rotation, levenberg_marquardt, rotation_log, set_diagonal_blocks
-from muc_ros.geometry.rotations import axis_angle_to_matrix
+from muc_ros.encoder.landmarks.solver import kabsch_rotation, levenberg_marquardt, set_diagonal_blocks
+from muc_ros.geometry.rotations import axis_angle_to_matrix, rotation_log
 
 torch.set_num_threads(1)
 

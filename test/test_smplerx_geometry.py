@@ -8,16 +8,10 @@ import numpy as np
 import pytest
 import torch
 
-from muc_ros.encoder.smplerx.geometry import (
-    restore_box,
-    roi_align,
-    rot6d_to_axis_angle,
-    rot6d_to_rotmat,
-    rotmat_to_axis_angle,
-    sample_joint_features,
-    soft_argmax_2d,
-    soft_argmax_3d,
-)
+from muc_ros.encoder.smplerx.geometry import restore_box, roi_align, sample_joint_features, soft_argmax_2d, soft_argmax_3d
+from muc_ros.geometry.rotations import matrix_to_axis_angle as rotmat_to_axis_angle
+from muc_ros.geometry.rotations import rot6d_to_axis_angle
+from muc_ros.geometry.rotations import rot6d_to_matrix as rot6d_to_rotmat
 
 
 def rodrigues(aa: torch.Tensor) -> torch.Tensor:

@@ -7,14 +7,14 @@ Stamps are integer nanoseconds; arrays float32 unless the message says otherwise
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 
 from muc_ros.bag.typestore import muc_typestore
-from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.geometry.types import (NS_PER_S, BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams,
+                                    ViewEstimate)
 
-NS_PER_S = 1_000_000_000
 
 SMPLX_FIELDS = (
     "global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "leye_pose",
@@ -196,32 +196,13 @@ def mesh_from_msg(msg) -> BodyMesh:
 
 # --- BodyGroundTruth -------------------------------------------------------------------------------
 
-def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix -> (4,) unit quaternion (x, y, z, w), w >= 0."""
-    m = np.asarray(rotation, np.float64)
-    w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2.0
-    x = np.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2.0
-    y = np.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2.0
-    z = np.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2.0
-    x = np.copysign(x, m[2, 1] - m[1, 2])
-    y = np.copysign(y, m[0, 2] - m[2, 0])
-    z = np.copysign(z, m[1, 0] - m[0, 1])
-    q = np.array([x, y, z, w])
-    return q / np.linalg.norm(q)
-
-
-def quaternion_to_matrix(q: Sequence[float]) -> np.ndarray:
-    """(4,) quaternion (x, y, z, w), any norm > 0 -> (3, 3) rotation matrix."""
-    x, y, z, w = np.asarray(q, np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
+# The rotation maths is torch's (geometry.rotations), imported where a pose is converted, so that the
+# bag tools and `muc-ros --help`, which import this module, do not load torch.
 
 def _pose_msg(matrix: np.ndarray):
-    x, y, z, w = matrix_to_quaternion(matrix[:3, :3])
+    from muc_ros.geometry.rotations import matrix_to_quaternion_np
+
+    w, x, y, z = matrix_to_quaternion_np(matrix[:3, :3])
     px, py, pz = (float(v) for v in matrix[:3, 3])
     return _T("geometry_msgs/msg/Pose")(
         position=_T("geometry_msgs/msg/Point")(x=px, y=py, z=pz),
@@ -230,9 +211,11 @@ def _pose_msg(matrix: np.ndarray):
 
 
 def _pose_matrix(pose) -> np.ndarray:
+    from muc_ros.geometry.rotations import quaternion_to_matrix_np
+
     o = pose.orientation
     out = np.eye(4)
-    out[:3, :3] = quaternion_to_matrix([o.x, o.y, o.z, o.w])
+    out[:3, :3] = quaternion_to_matrix_np([o.w, o.x, o.y, o.z])
     out[:3, 3] = [pose.position.x, pose.position.y, pose.position.z]
     return out
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import List
 
 from muc_ros.bag.io import BagReader
+from muc_ros.geometry.types import NS_PER_S
 
 
 def _size(path: Path) -> int:
@@ -26,7 +27,7 @@ def _human_bytes(n: int) -> str:
 
 
 def _stamp(ns: int) -> str:
-    sec, nsec = divmod(int(ns), 1_000_000_000)
+    sec, nsec = divmod(int(ns), NS_PER_S)
     when = datetime.fromtimestamp(sec, tz=timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
     return f"{when}.{nsec // 1_000_000:03d} UTC ({sec}.{nsec:09d})"
 

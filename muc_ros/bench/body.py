@@ -19,9 +19,10 @@ import torch
 
 from muc_ros.body import load_body_model
 from muc_ros.body.embedded import embedded_model_path, write_full_size_model
-from muc_ros.body.render import intrinsics, look_at_camera, render_mesh
+from muc_ros.body.render import render_mesh
 from muc_ros.body.uv import UVNormalMapper
 from muc_ros.eval.timing import BenchRow, time_ms
+from muc_ros.geometry.cameras import MODEL_UP, fov_intrinsics, inverse_pose, look_at
 
 
 def _params(batch: int) -> dict:
@@ -57,10 +58,10 @@ def _render_row(model, repeats: int) -> BenchRow:
     """Shaded mesh of the posed body, 640x480, filling about half the image height."""
     with torch.inference_mode():
         verts = model(**_params(1)).vertices[0].numpy()
-    R, t = look_at_camera(verts.mean(0), verts.mean(0) + np.array([0.0, 0.0, 3.5]))
-    cam = verts @ R.T + t
+    camera_T_model = inverse_pose(look_at(verts.mean(0) + np.array([0.0, 0.0, 3.5]), verts.mean(0), up=MODEL_UP))
+    cam = verts @ camera_T_model[:3, :3].T + camera_T_model[:3, 3]
     faces = model.faces.numpy()
-    K = intrinsics(640, 480, 50)
+    K = fov_intrinsics(640, 480, 50)
     ms = time_ms(lambda: render_mesh(cam, faces, K, (480, 640)), repeats=repeats, warmup=1)
     return BenchRow(group="body", case=f"render_mesh {len(faces)} faces 640x480", value=ms, unit="ms",
                     target="< 50 ms", note="numpy + cv2, painter's algorithm, smoothed Lambert shading")

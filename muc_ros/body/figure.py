@@ -12,8 +12,9 @@ import numpy as np
 import torch
 
 from muc_ros.body import load_body_model
-from muc_ros.body.render import intrinsics, look_at_camera, render_mesh
+from muc_ros.body.render import render_mesh
 from muc_ros.body.uv import UVNormalMapper
+from muc_ros.geometry.cameras import MODEL_UP, fov_intrinsics, inverse_pose, look_at
 
 SKIN = (150, 175, 215)  # BGR
 
@@ -41,11 +42,12 @@ def draw(vertices: np.ndarray, faces: np.ndarray, direction, size=(720, 540), la
     lo, hi = vertices.min(0), vertices.max(0)
     centre = (lo + hi) / 2
     d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
-    R, _ = look_at_camera(centre, centre + d)
+    R = look_at(centre + d, centre, up=MODEL_UP)[:3, :3].T
     ext = np.abs(R) @ (hi - lo)  # bounding-box extent along the camera's x, y, z
-    K = intrinsics(w, h, fov)
+    K = fov_intrinsics(w, h, fov)
     dist = max(ext[0] * K[0, 0] / (0.9 * w), ext[1] * K[1, 1] / (0.9 * h)) + ext[2] / 2
-    R, t = look_at_camera(centre, centre + d * dist)
+    camera_T_model = inverse_pose(look_at(centre + d * dist, centre, up=MODEL_UP))
+    R, t = camera_T_model[:3, :3], camera_T_model[:3, 3]
     bg = np.full((h, w, 3), 245, np.uint8)
     img = render_mesh(vertices @ R.T + t, faces, K, (h, w), image=bg, color=SKIN, ambient=0.3)
     cv2.putText(img, label, (14, 32), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (60, 60, 60), 2, cv2.LINE_AA)

@@ -13,31 +13,6 @@ import torch
 from muc_ros.body.skeleton import kinematic_levels
 
 
-def axis_angle_to_matrix(rotvec: torch.Tensor) -> torch.Tensor:
-    """Rodrigues' formula. rotvec (..., 3) axis-angle, radians -> (..., 3, 3) rotation matrices.
-
-    Uses the Taylor series of sin(t)/t and (1 - cos(t))/t^2 near zero, so it is exact and has
-    finite gradients at the zero rotation.
-    """
-    theta2 = (rotvec * rotvec).sum(-1, keepdim=True)
-    small = theta2 < 1e-8
-    safe2 = torch.where(small, torch.ones_like(theta2), theta2)
-    theta = safe2.sqrt()
-    a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(theta) / theta)
-    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(theta)) / safe2)
-    x, y, z = rotvec.unbind(-1)
-    a = a[..., 0]
-    b = b[..., 0]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    rows = (
-        1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y,
-        b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x,
-        b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy),
-    )
-    return torch.stack(rows, dim=-1).reshape(rotvec.shape[:-1] + (3, 3))
-
-
 class KinematicTree:
     """A joint tree laid out for chaining transforms one batched step per depth.
 

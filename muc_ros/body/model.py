@@ -19,7 +19,8 @@ import torch
 from torch import nn
 
 from muc_ros.body.fixed_matmul import fixed_product, pack
-from muc_ros.body.lbs import KinematicTree, axis_angle_to_matrix, landmarks_from_faces, skin, transform_rows
+from muc_ros.body.lbs import KinematicTree, landmarks_from_faces, skin, transform_rows
+from muc_ros.geometry.rotations import axis_angle_to_matrix
 from muc_ros.body.model_file import (
     EXPRESSION_SPACE_DIM, SHAPE_SPACE_DIM, ModelData, read_model_file, resolve_model_path,
 )

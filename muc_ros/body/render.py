@@ -5,8 +5,10 @@ Front-facing triangles are drawn far to near (painter's algorithm, one cv2.fillC
 with Lambert shading (normals smoothed over the vertices) from a light at the camera. About 15 ms
 for the 20k-face body at 640x480 (bench: `muc-ros bench --only body`).
 
-    from muc_ros.body.render import render_mesh, look_at_camera
+    from muc_ros.body.render import render_mesh
     img = render_mesh(vertices_cam, faces, K, (480, 640), image=None, color=(200, 170, 150))
+
+Camera poses and K: muc_ros.geometry.cameras (look_at, fov_intrinsics).
 """
 
 from __future__ import annotations
@@ -90,23 +92,3 @@ def render_mesh(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, size: Tu
     m = layer[:, :, 3] > 0
     canvas[m] = (alpha * layer[m, :3] + (1 - alpha) * canvas[m]).astype(np.uint8)
     return canvas
-
-
-def look_at_camera(target: Sequence[float], eye: Sequence[float],
-                   up: Sequence[float] = (0, 1, 0)) -> Tuple[np.ndarray, np.ndarray]:
-    """Rotation R (3,3) and translation t (3,) taking model-frame points p to an optical camera
-    frame (x right, y down, z forward) at `eye` looking at `target`: p_cam = R @ p + t."""
-    eye, target, up = (np.asarray(a, np.float64) for a in (eye, target, up))
-    zc = target - eye
-    zc /= np.linalg.norm(zc)
-    xc = np.cross(zc, up)
-    xc /= np.linalg.norm(xc)
-    yc = np.cross(zc, xc)
-    r = np.stack([xc, yc, zc])
-    return r, -r @ eye
-
-
-def intrinsics(width: int, height: int, fov_deg: float = 50.0) -> np.ndarray:
-    """Pinhole K (3, 3) with the given horizontal field of view and a centred principal point."""
-    f = 0.5 * width / np.tan(np.radians(fov_deg) / 2)
-    return np.array([[f, 0, width / 2.0], [0, f, height / 2.0], [0, 0, 1.0]])

@@ -18,6 +18,7 @@ from typing import Dict, List
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
 from muc_ros.cli.options import add_threads_option, set_threads
+from muc_ros.geometry.types import FUSION_MODES
 
 METRIC_NAMES = {"pa_mpjpe": "PA-MPJPE", "mpjpe": "MPJPE", "pa_mpvpe": "PA-MPVPE",
                 "pa_mpvpe_hands": "PA-MPVPE hands", "pa_mpvpe_face": "PA-MPVPE face"}
@@ -181,7 +182,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=4.0, help="length of the recording (default: %(default)s)")
     p.add_argument("--fps", type=float, default=15.0, help="camera rate, Hz (default: %(default)s)")
     p.add_argument("--seed", type=int, default=3, help="scene seed (default: %(default)s)")
-    p.add_argument("--mode", default="jrn+srn", choices=("jrn+srn", "jrn", "average"),
+    p.add_argument("--mode", default="jrn+srn", choices=FUSION_MODES,
                    help="fusion mode (default: %(default)s)")
     add_threads_option(p)
     p.set_defaults(func=run_demo)

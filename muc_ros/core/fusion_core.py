@@ -19,12 +19,11 @@ import numpy as np
 
 from muc_ros.core.diagnostics import NodeStats, StatusReport
 from muc_ros.fusion.smoothing import OneEuroConfig, SmplxSmoother
-from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.geometry.types import NS_PER_S, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
 from muc_ros.viz.cdr import marker_array_cdr
 from muc_ros.viz.markers import MeshLayout, body_markers
 
-NS_PER_S = 1_000_000_000
 
 #: pose_body(params) -> (vertices (V, 3), joints (J, 3)) metres: re-poses the mesh after smoothing
 PoseBody = Callable[[SmplxParams], Tuple[np.ndarray, np.ndarray]]

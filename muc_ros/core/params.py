@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 
 from muc_ros.core.backends import backend_names
+from muc_ros.geometry.types import FUSION_MODES
 
 
 class ParameterError(ValueError):
@@ -54,7 +55,6 @@ def _unique_names(v) -> bool:
 
 
 QOS_RELIABILITY = ("reliable", "best_effort")
-FUSION_MODES = ("jrn+srn", "jrn", "average")
 
 
 def qos_specs(prefix: str, what: str, reliability: str = "reliable") -> Tuple[ParamSpec, ...]:

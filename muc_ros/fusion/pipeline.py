@@ -32,9 +32,7 @@ from muc_ros.fusion.data import fused_pose_of
 from muc_ros.fusion.mixing import MIXING_MODES, mix_rotations, mix_vectors
 from muc_ros.fusion.model import MucFusion, default_checkpoint, load_model
 from muc_ros.fusion.surface import BODY_CHUNK, SurfaceMaps
-from muc_ros.geometry.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
-
-FUSION_MODES = ("average", "jrn", "jrn+srn")
+from muc_ros.geometry.types import FUSION_MODES, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
 
 @dataclass
@@ -79,12 +77,19 @@ def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:
     return (mask.float() / mask.sum(1, keepdim=True).clamp_min(1))[..., None].expand(-1, -1, k)
 
 
+def check_modes(mode: str, mixing: str) -> None:
+    """ValueError unless mode is one of FUSION_MODES and mixing one of MIXING_MODES."""
+    if mode not in FUSION_MODES:
+        raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
+    if mixing not in MIXING_MODES:
+        raise ValueError(f"unknown mixing '{mixing}' (allowed: {', '.join(MIXING_MODES)})")
+
+
 def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Dict[str, torch.Tensor], mode: str,
                mixing: str) -> BatchFusion:
     """Fuse stacked views (data keys as in fusion.data: task_tokens, hand_tokens, camera, mask, pose,
     betas, expression). The one code path the live pipeline, training checks and evaluation share."""
-    if mode not in FUSION_MODES:
-        raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
+    check_modes(mode, mixing)
     mask = data["mask"]
     if mode == "average":
         jw = uniform_weights(mask, 52)
@@ -107,10 +112,7 @@ class FusionPipeline:
 
     def __init__(self, model: Optional[MucFusion], body_model, mode: str = "jrn+srn", mixing: str = "axis_angle",
                  checkpoint_path: str = ""):
-        if mode not in FUSION_MODES:
-            raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
-        if mixing not in MIXING_MODES:
-            raise ValueError(f"unknown mixing '{mixing}' (allowed: {', '.join(MIXING_MODES)})")
+        check_modes(mode, mixing)  # at construction, not at the first set
         self.model = model
         self.body_model = body_model
         self.mode = mode

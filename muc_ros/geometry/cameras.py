@@ -1,7 +1,8 @@
 """Pinhole cameras, the look-at pose, the camera the backends assume and the encoder's virtual crop camera.
 
 A camera's optical frame follows REP 103: z forward, x right, y down. `world_T_camera` maps
-camera coordinates to world coordinates (4 x 4, float64); the world frame is z up, metres.
+camera coordinates to world coordinates (4 x 4, float64); the world frame is z up, metres (the
+SMPL-X model frame is y up: pass MODEL_UP to look_at there).
 
 The virtual crop camera is SMPLer-X's (REFERENCE.md: focal 5000 px, principal point (96, 128) in a
 192 x 256 crop of the body box):
@@ -20,6 +21,7 @@ from typing import Tuple
 import numpy as np
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
+MODEL_UP = np.array([0.0, 1.0, 0.0])
 VIRTUAL_FOCAL = 5000.0
 VIRTUAL_PRINCIPAL = (96.0, 128.0)
 CROP_SIZE = (192, 256)
@@ -51,11 +53,7 @@ class Camera:
     @property
     def camera_T_world(self) -> np.ndarray:
         """(4, 4) float64 inverse of world_T_camera."""
-        r, t = self.world_T_camera[:3, :3], self.world_T_camera[:3, 3]
-        out = np.eye(4)
-        out[:3, :3] = r.T
-        out[:3, 3] = -r.T @ t
-        return out
+        return inverse_pose(self.world_T_camera)
 
     @property
     def center(self) -> np.ndarray:
@@ -74,11 +72,26 @@ class Camera:
         return np.concatenate([uv[..., :1] * self.fx + self.cx, uv[..., 1:] * self.fy + self.cy], -1)
 
 
-def look_at(position: np.ndarray, target: np.ndarray, roll: float = 0.0) -> np.ndarray:
-    """world_T_camera (4, 4) of an optical frame at `position` looking at `target` (z up world)."""
+def inverse_pose(pose: np.ndarray) -> np.ndarray:
+    """(4, 4) float64 inverse of a rigid transform (4, 4): [R | t]^-1 = [R^T | -R^T t]."""
+    r, t = np.asarray(pose, np.float64)[:3, :3], np.asarray(pose, np.float64)[:3, 3]
+    out = np.eye(4)
+    out[:3, :3] = r.T
+    out[:3, 3] = -r.T @ t
+    return out
+
+
+def look_at(position: np.ndarray, target: np.ndarray, roll: float = 0.0, up: np.ndarray = WORLD_UP) -> np.ndarray:
+    """world_T_camera (4, 4) of an optical frame at `position` looking at `target`, metres.
+
+    The image's down direction (optical y) is the world's `up` (default z, MODEL_UP for the SMPL-X
+    model frame) turned into the image plane and reversed; `roll` (radians) turns the camera about
+    its optical axis. Looking straight along `up`, the optical x is the world x.
+    """
+    position, target = np.asarray(position, np.float64), np.asarray(target, np.float64)
     z = target - position
     z = z / np.linalg.norm(z)
-    x = np.cross(z, WORLD_UP)
+    x = np.cross(z, np.asarray(up, np.float64))
     if np.linalg.norm(x) < 1e-6:  # looking straight up or down
         x = np.array([1.0, 0.0, 0.0])
     x = x / np.linalg.norm(x)
@@ -91,13 +104,22 @@ def look_at(position: np.ndarray, target: np.ndarray, roll: float = 0.0) -> np.n
     return out
 
 
-def assumed_camera(camera_id: str, width: int, height: int, hfov_deg: float) -> Camera:
-    """Square pixels, principal point at the centre, `hfov_deg` across the image width."""
+def fov_intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
+    """(3, 3) float64 K: square pixels, principal point at the centre, `hfov_deg` across the width."""
     if not 1.0 < hfov_deg < 179.0:
-        raise ValueError(f"camera '{camera_id}': field of view {hfov_deg} degrees, expected between 1 and 179")
+        raise ValueError(f"field of view {hfov_deg} degrees, expected between 1 and 179")
     f = 0.5 * width / math.tan(math.radians(hfov_deg) / 2.0)
-    return Camera(camera_id=camera_id, width=int(width), height=int(height), fx=f, fy=f, cx=width / 2.0,
-                  cy=height / 2.0, world_T_camera=np.eye(4))
+    return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def assumed_camera(camera_id: str, width: int, height: int, hfov_deg: float) -> Camera:
+    """Square pixels, principal point at the centre, `hfov_deg` across the image width, at the origin."""
+    try:
+        k = fov_intrinsics(width, height, hfov_deg)
+    except ValueError as exc:
+        raise ValueError(f"camera '{camera_id}': {exc}") from None
+    return Camera(camera_id=camera_id, width=int(width), height=int(height), fx=k[0, 0], fy=k[1, 1], cx=k[0, 2],
+                  cy=k[1, 2], world_T_camera=np.eye(4))
 
 
 def virtual_camera(pelvis_camera: np.ndarray, body_box: np.ndarray, camera: Camera) -> np.ndarray:

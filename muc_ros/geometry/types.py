@@ -12,6 +12,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+NS_PER_S = 1_000_000_000  # stamps and durations are integer nanoseconds everywhere
 NUM_BODY_JOINTS = 21
 NUM_HAND_JOINTS = 15
 MAX_BETAS = 300
@@ -158,6 +159,11 @@ class ViewEstimate:
             encoder_name=self.encoder_name,
             encoder_version=self.encoder_version,
         )
+
+
+#: the values of FusedBody.fusion_mode: JRN pose + SRN betas / expression, JRN pose + averaged
+#: betas / expression, or everything averaged over the views (fusion.pipeline says how)
+FUSION_MODES = ("jrn+srn", "jrn", "average")
 
 
 @dataclass

@@ -12,8 +12,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from muc_ros.bag.typestore import normalise_type_name
+from muc_ros.geometry.types import NS_PER_S
 
-_INFINITE_NS = 2147483647 * 1_000_000_000 + 4294967295  # what rmw reports for "no limit"
+_INFINITE_NS = 2147483647 * NS_PER_S + 4294967295  # what rmw reports for "no limit"
 _INFINITE = QosTime(sec=2147483647, nsec=4294967295)
 
 
@@ -29,7 +30,7 @@ def message_class(msgtype: str) -> Type:
 
 
 def _duration(t: QosTime) -> Duration:
-    ns = t.sec * 1_000_000_000 + t.nsec
+    ns = t.sec * NS_PER_S + t.nsec
     return Duration(nanoseconds=0 if ns >= _INFINITE_NS else ns)
 
 
@@ -59,7 +60,7 @@ def _qos_time(d: Duration) -> QosTime:
     ns = int(d.nanoseconds)
     if ns <= 0 or ns >= _INFINITE_NS:
         return _INFINITE
-    sec, nsec = divmod(ns, 1_000_000_000)
+    sec, nsec = divmod(ns, NS_PER_S)
     return QosTime(sec=sec, nsec=nsec)
 
 

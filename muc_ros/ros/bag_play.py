@@ -13,9 +13,9 @@ from dataclasses import dataclass
 from typing import List, Optional
 
 from muc_ros.bag.io import BagError, BagReader, TopicSummary
+from muc_ros.geometry.types import NS_PER_S
 from muc_ros.ros.bag_graph import StopFlag, message_class, publisher_qos
 
-NS_PER_S = 1_000_000_000
 
 
 @dataclass

@@ -13,9 +13,9 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from muc_ros.geometry.types import NS_PER_S
 from muc_ros.viz.markers import MarkerSpec
 
-NS_PER_S = 1_000_000_000
 
 
 def plain_marker(spec: MarkerSpec) -> Marker:

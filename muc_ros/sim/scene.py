@@ -11,11 +11,10 @@ from dataclasses import dataclass
 from typing import Dict, List, Sequence
 
 import numpy as np
-import torch
 
 from muc_ros.body.body_io import run_body
 from muc_ros.geometry.cameras import Camera
-from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.rotations import axis_angle_to_matrix_np, matrix_to_axis_angle_np
 from muc_ros.geometry.types import BodyGroundTruth, SmplxParams
 from muc_ros.sim.poses import MotionSequence
 from muc_ros.sim.rig import sample_rig
@@ -24,14 +23,6 @@ PELVIS_HEIGHT_M = 0.95
 WORLD_FRAME = "world"
 # SMPL-X's model frame is y up, z forward: a +90 degree turn about x stands it up in a z-up world.
 _STAND_UP = np.array([np.pi / 2.0, 0.0, 0.0])
-
-
-def _rotmat(aa: np.ndarray) -> np.ndarray:
-    return axis_angle_to_matrix(torch.as_tensor(np.asarray(aa, np.float64))).numpy()
-
-
-def _axis_angle(m: np.ndarray) -> np.ndarray:
-    return matrix_to_axis_angle(torch.as_tensor(m, dtype=torch.float64)).numpy()
 
 
 def rest_pelvis(body_model, betas: np.ndarray) -> np.ndarray:
@@ -43,7 +34,7 @@ def rest_pelvis(body_model, betas: np.ndarray) -> np.ndarray:
 def params_in_cameras(world: SmplxParams, pelvis_rest: np.ndarray, cameras: Sequence[Camera]) -> List[SmplxParams]:
     """The same body expressed in each camera's optical frame (one batched rotation conversion)."""
     cws = np.stack([c.camera_T_world for c in cameras])  # (C, 4, 4)
-    orients = _axis_angle(cws[:, :3, :3] @ _rotmat(world.global_orient)).astype(np.float32)
+    orients = matrix_to_axis_angle_np(cws[:, :3, :3] @ axis_angle_to_matrix_np(world.global_orient)).astype(np.float32)
     out = []
     for cw, orient in zip(cws, orients):
         p = world.copy()
@@ -56,11 +47,11 @@ def params_in_cameras(world: SmplxParams, pelvis_rest: np.ndarray, cameras: Sequ
 def world_params(pose: Dict[str, np.ndarray], pelvis_rest: np.ndarray) -> SmplxParams:
     """World-frame parameters from a MotionSequence.at() / PoseSample-like dict (yaw, xy on the floor)."""
     yaw = float(pose.get("yaw", 0.0))
-    root = _rotmat(np.array([0.0, 0.0, yaw])) @ _rotmat(_STAND_UP)
+    root = axis_angle_to_matrix_np(np.array([0.0, 0.0, yaw])) @ axis_angle_to_matrix_np(_STAND_UP)
     xy = np.asarray(pose.get("xy", np.zeros(2)), np.float64)
     pelvis = np.array([xy[0], xy[1], PELVIS_HEIGHT_M])
     return SmplxParams(
-        global_orient=_axis_angle(root).astype(np.float32),
+        global_orient=matrix_to_axis_angle_np(root).astype(np.float32),
         body_pose=pose["body_pose"], left_hand_pose=pose["left_hand_pose"], right_hand_pose=pose["right_hand_pose"],
         jaw_pose=pose["jaw_pose"], betas=pose["betas"], expression=pose["expression"],
         transl=(pelvis - pelvis_rest).astype(np.float32),

@@ -22,9 +22,10 @@ import numpy as np
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagWriter, make_qos
+from muc_ros.geometry.types import NS_PER_S
 from muc_ros.sim.render import face_colours, render_view
 
-START_NS = 1_577_836_800 * 1_000_000_000  # 2020-01-01T00:00:00Z: real-looking stamps, never in the future
+START_NS = 1_577_836_800 * NS_PER_S  # 2020-01-01T00:00:00Z: real-looking stamps, never in the future
 GROUND_TRUTH_TOPIC = "/ground_truth"
 SENSOR_QOS = make_qos(reliable=False, depth=5)
 

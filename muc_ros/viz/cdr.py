@@ -14,10 +14,10 @@ from typing import List, Sequence
 
 import numpy as np
 
+from muc_ros.geometry.types import NS_PER_S
 from muc_ros.viz.markers import MarkerSpec
 
 _ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian, options 0
-NS_PER_S = 1_000_000_000
 
 
 class CdrWriter:

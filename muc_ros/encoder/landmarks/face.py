@@ -39,15 +39,8 @@ from typing import Optional, Tuple
 import numpy as np
 import torch
 
-from muc_ros.encoder.landmarks.solver import (
-    EYE3,
-    inverse_right_jacobian,
-    kabsch_rotation,
-    levenberg_marquardt,
-    rotation_log,
-    skew,
-)
-from muc_ros.geometry.rotations import axis_angle_to_matrix
+from muc_ros.encoder.landmarks.solver import EYE3, kabsch_rotation, levenberg_marquardt
+from muc_ros.geometry.rotations import axis_angle_to_matrix, inverse_right_jacobian, rotation_log, skew
 
 NUM_FACE_MESH = 468
 FIRST_SMPLX_FACE_JOINT = 76

@@ -30,14 +30,7 @@ from typing import List, Optional, Tuple
 import torch
 
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
-from muc_ros.encoder.landmarks.solver import (
-    inverse_right_jacobian,
-    kabsch_rotation,
-    levenberg_marquardt,
-    rotation_log,
-    set_diagonal_blocks,
-    swing,
-)
+from muc_ros.encoder.landmarks.solver import kabsch_rotation, levenberg_marquardt, set_diagonal_blocks
 from muc_ros.encoder.landmarks.topology import (
     LANDMARK_FIT_WEIGHT,
     LANDMARK_NAMES,
@@ -46,7 +39,7 @@ from muc_ros.encoder.landmarks.topology import (
     TORSO_LANDMARKS,
     body_pose_limits,
 )
-from muc_ros.geometry.rotations import axis_angle_to_matrix
+from muc_ros.geometry.rotations import axis_angle_to_matrix, inverse_right_jacobian, rotation_log, swing
 
 NUM_UNKNOWNS = 3 * NUM_FIT_JOINTS + 7  # rotation updates (66), offset (3), log scale (1), translation (3)
 _OFFSET, _LOG_SCALE, _TRANSL = slice(66, 69), 69, slice(70, 73)

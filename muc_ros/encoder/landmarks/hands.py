@@ -32,15 +32,8 @@ from typing import Sequence, Tuple
 import numpy as np
 import torch
 
-from muc_ros.encoder.landmarks.solver import (
-    inverse_right_jacobian,
-    kabsch_rotation,
-    levenberg_marquardt,
-    rotation_log,
-    set_diagonal_blocks,
-    swing,
-)
-from muc_ros.geometry.rotations import axis_angle_to_matrix
+from muc_ros.encoder.landmarks.solver import kabsch_rotation, levenberg_marquardt, set_diagonal_blocks
+from muc_ros.geometry.rotations import axis_angle_to_matrix, inverse_right_jacobian, rotation_log, swing
 
 NUM_HAND_LANDMARKS = 21
 NUM_FINGER_JOINTS = 15

@@ -1,4 +1,5 @@
-"""Shared pieces of the landmark fits: SO(3) helpers and one batched Levenberg-Marquardt loop.
+"""Shared pieces of the landmark fits: Kabsch rotations and one batched Levenberg-Marquardt loop (the
+SO(3) maps they use live in muc_ros.geometry.rotations).
 
 The body (fitting.py), hand (hands.py) and face (face.py) fits all minimise a sum of squared
 residuals over a batch of independent samples with a fixed number of damped Gauss-Newton steps:
@@ -14,51 +15,10 @@ from typing import Callable, Optional, Sequence, Tuple
 
 import torch
 
-from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-
 #: residuals (B, R), Jacobian (B, R, N) or None when not asked for, and extra per-sample tensors
 #: (batch first) worth keeping
 Evaluation = Tuple[torch.Tensor, Optional[torch.Tensor], Tuple[torch.Tensor, ...]]
 EYE3 = torch.eye(3)
-_VEE = torch.tensor([7, 2, 3])  # (m - m^T) entries (2, 1), (0, 2), (1, 0) of a flattened 3 x 3
-_FAR_COS = -0.85  # rotation_log falls back to Shepperd's method beyond this cosine (about 148 degrees)
-
-
-def skew(v: torch.Tensor) -> torch.Tensor:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    x, y, z = v.unbind(-1)
-    zero = torch.zeros_like(x)
-    return torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], -1).reshape(v.shape[:-1] + (3, 3))
-
-
-def swing(current: torch.Tensor, wanted: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) smallest rotations turning direction `current` (..., 3) onto `wanted` (..., 3)."""
-    a = current / current.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    b = wanted / wanted.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    cross = torch.cross(a, b, dim=-1)
-    angle = torch.atan2(cross.norm(dim=-1, keepdim=True), (a * b).sum(-1, keepdim=True))
-    axis = cross / cross.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    return axis_angle_to_matrix(axis * angle)
-
-
-def rotation_log(m: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) rotation matrices -> (..., 3) axis-angle, radians: the log map from the
-    antisymmetric part, v = sin(angle) axis, and angle = atan2(|v|, (trace - 1) / 2) (accurate
-    near zero, where acos of the trace is not). Rotations beyond about 148 degrees, where |v|
-    loses the axis, take fusion.rotations.matrix_to_axis_angle instead, element by element, so a
-    sample's result does not depend on the rest of the batch. About a quarter of the cost of
-    matrix_to_axis_angle at the fits' sizes (its op count), and the fits take it every evaluation."""
-    flat = (m - m.transpose(-1, -2)).flatten(-2)
-    v = 0.5 * flat[..., _VEE]
-    cos = 0.5 * (torch.diagonal(m, dim1=-2, dim2=-1).sum(-1, keepdim=True) - 1.0)
-    sin_sq = (v * v).sum(-1, keepdim=True)
-    sin = sin_sq.sqrt()
-    ratio = torch.where(sin_sq < 1e-8, 1.0 + sin_sq / 6.0, torch.atan2(sin, cos) / sin.clamp_min(1e-12))
-    out = v * ratio
-    far = cos < _FAR_COS
-    if bool(far.any()):
-        out = torch.where(far, matrix_to_axis_angle(m), out)
-    return out
 
 
 def det3(m: torch.Tensor) -> torch.Tensor:
@@ -76,18 +36,6 @@ def kabsch_rotation(cov: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torc
     ones = torch.ones_like(sign)
     d = torch.stack([ones, ones, sign], -1)
     return (u * d[..., None, :]) @ vh, sv, d
-
-
-def inverse_right_jacobian(theta: torch.Tensor) -> torch.Tensor:
-    """(..., 3) axis-angle -> (..., 3, 3): d log(R exp(d)) / dd at d = 0."""
-    angle_sq = (theta * theta).sum(-1, keepdim=True)[..., None]
-    angle = angle_sq.clamp_min(1e-12).sqrt()
-    small = angle_sq < 1e-6
-    safe = torch.where(small, torch.ones_like(angle), angle)
-    coeff = torch.where(small, torch.full_like(angle, 1.0 / 12.0),
-                        1.0 / safe**2 - (1.0 + torch.cos(safe)) / (2.0 * safe * torch.sin(safe)))
-    k = skew(theta)
-    return EYE3 + 0.5 * k + coeff * (k @ k)
 
 
 def set_diagonal_blocks(out: torch.Tensor, blocks: torch.Tensor) -> None:

@@ -1,4 +1,5 @@
-"""Tensor helpers of the SMPLer-X heads: soft-argmax, feature sampling, 6D rotations, boxes, RoIAlign.
+"""Tensor helpers of the SMPLer-X heads: soft-argmax, feature sampling, boxes, RoIAlign (6D rotations:
+muc_ros.geometry.rotations).
 
 Pure torch (no mmcv, no torchvision). Coordinates are in the grid of the tensor they index:
 x along width, y along height, z along depth, in cells (0 = centre of the first cell).
@@ -45,53 +46,6 @@ def sample_joint_features(feat: torch.Tensor, joint_xy: torch.Tensor) -> torch.T
     grid = torch.stack((gx, gy), dim=2)[:, :, None, :].to(feat.dtype)
     sampled = F.grid_sample(feat, grid, align_corners=True)[:, :, :, 0]  # (B, C, J)
     return sampled.permute(0, 2, 1).contiguous()
-
-
-def rot6d_to_rotmat(x: torch.Tensor) -> torch.Tensor:
-    """(N, 6) SMPLer-X 6D rotations -> (N, 3, 3) rotation matrices.
-
-    The 6 numbers are read as a 3 x 2 matrix [[a1x, a2x], [a1y, a2y], [a1z, a2z]]; its columns are
-    Gram-Schmidt orthonormalised into the first two columns of the rotation.
-    """
-    m = x.reshape(-1, 3, 2)
-    a1, a2 = m[:, :, 0], m[:, :, 1]
-    b1 = F.normalize(a1, dim=1)
-    b2 = F.normalize(a2 - (b1 * a2).sum(dim=1, keepdim=True) * b1, dim=1)
-    b3 = torch.cross(b1, b2, dim=1)
-    return torch.stack((b1, b2, b3), dim=-1)
-
-
-def rotmat_to_axis_angle(rotmat: torch.Tensor) -> torch.Tensor:
-    """(N, 3, 3) rotation matrices -> (N, 3) axis-angle, radians, angle in [0, pi].
-
-    Via the unit quaternion (Shepperd's method: the largest of the four diagonal cases), so it is
-    stable near 0 and near pi. NaN rows (degenerate inputs) come out as zero rotation.
-    """
-    r = rotmat.float()
-    m00, m11, m22 = r[:, 0, 0], r[:, 1, 1], r[:, 2, 2]
-    trace = m00 + m11 + m22
-    cand = torch.stack(
-        (
-            torch.stack((1 + trace, r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]), 1),
-            torch.stack((r[:, 2, 1] - r[:, 1, 2], 1 + m00 - m11 - m22, r[:, 0, 1] + r[:, 1, 0], r[:, 0, 2] + r[:, 2, 0]), 1),
-            torch.stack((r[:, 0, 2] - r[:, 2, 0], r[:, 0, 1] + r[:, 1, 0], 1 - m00 + m11 - m22, r[:, 1, 2] + r[:, 2, 1]), 1),
-            torch.stack((r[:, 1, 0] - r[:, 0, 1], r[:, 0, 2] + r[:, 2, 0], r[:, 1, 2] + r[:, 2, 1], 1 - m00 - m11 + m22), 1),
-        ),
-        dim=1,
-    )  # (N, 4 cases, 4 = w, x, y, z), each case proportional to the quaternion
-    best = torch.stack((trace, m00, m11, m22), dim=1).argmax(dim=1)
-    quat = F.normalize(cand[torch.arange(r.shape[0], device=r.device), best], dim=1)
-    quat = torch.where(quat[:, :1] < 0, -quat, quat)  # w >= 0 -> angle in [0, pi]
-    sin_half = quat[:, 1:].norm(dim=1)
-    angle = 2 * torch.atan2(sin_half, quat[:, 0])
-    scale = torch.where(sin_half > 1e-8, angle / sin_half.clamp_min(1e-12), torch.full_like(angle, 2.0))
-    aa = quat[:, 1:] * scale[:, None]
-    return torch.nan_to_num(aa, nan=0.0).to(rotmat.dtype)
-
-
-def rot6d_to_axis_angle(x: torch.Tensor) -> torch.Tensor:
-    """(N, 6) SMPLer-X 6D rotations -> (N, 3) axis-angle, radians."""
-    return rotmat_to_axis_angle(rot6d_to_rotmat(x))
 
 
 def restore_box(center: torch.Tensor, size: torch.Tensor, aspect_ratio: float, extension: float,

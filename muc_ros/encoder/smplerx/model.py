@@ -11,9 +11,10 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from muc_ros.encoder.smplerx import config as C
-from muc_ros.encoder.smplerx.geometry import restore_box, rot6d_to_axis_angle
+from muc_ros.encoder.smplerx.geometry import restore_box
 from muc_ros.encoder.smplerx.heads import BodyRegressor, BoxNet, FaceRegressor, HandRegressor, HandRoI, PositionNet
 from muc_ros.encoder.smplerx.vit import ViT
+from muc_ros.geometry.rotations import rot6d_to_axis_angle
 
 
 @dataclass
@@ -42,6 +43,11 @@ class SmplerXOutput:
     def to_numpy(self) -> Dict[str, np.ndarray]:
         """Every field as a float32 numpy array on the CPU."""
         return {f.name: getattr(self, f.name).detach().float().cpu().numpy() for f in fields(self)}
+
+
+def _pose(rot6d: torch.Tensor) -> torch.Tensor:
+    """(N, 6) 6D rotations -> (N, 3) float32 axis-angle, radians; degenerate (NaN) rows -> zero rotation."""
+    return torch.nan_to_num(rot6d_to_axis_angle(rot6d.float()), nan=0.0)
 
 
 def camera_translation(cam_param: torch.Tensor) -> torch.Tensor:
@@ -84,8 +90,8 @@ class SmplerX(nn.Module):
         root6, body6, betas, cam_param = self.body_regressor(
             tokens[:, C.TOKEN_BODY], tokens[:, C.TOKEN_SHAPE], tokens[:, C.TOKEN_CAMERA], body_joints
         )
-        root_pose = rot6d_to_axis_angle(root6)
-        body_pose = rot6d_to_axis_angle(body6.reshape(-1, 6)).reshape(b, -1)
+        root_pose = _pose(root6)
+        body_pose = _pose(body6.reshape(-1, 6)).reshape(b, -1)
 
         grid_hw, body_hw = C.OUTPUT_HM_SHAPE[1:], C.INPUT_BODY_SHAPE
         (lc, ls), (rc, rs), (fc, fs) = self.box_net(img_feat, body_hm)
@@ -98,12 +104,12 @@ class SmplerX(nn.Module):
         hand_feat = self.hand_roi_net(img_feat, lbox, rbox)
         _, hand_joints = self.hand_position_net(hand_feat)  # (2B, 20, 3) in the 16^3 hand grid
         hand6, hand_joint_feat = self.hand_regressor(hand_feat, hand_joints)
-        hand_pose = rot6d_to_axis_angle(hand6.reshape(-1, 6)).reshape(2 * b, -1)
+        hand_pose = _pose(hand6.reshape(-1, 6)).reshape(2 * b, -1)
         lhand_pose = (hand_pose[:b].reshape(b, -1, 3) * hand_pose.new_tensor([1.0, -1.0, -1.0])).reshape(b, -1)
         rhand_pose = hand_pose[b:]
 
         expr, jaw6 = self.face_regressor(tokens[:, C.TOKEN_EXPRESSION], tokens[:, C.TOKEN_JAW])
-        jaw_pose = rot6d_to_axis_angle(jaw6)
+        jaw_pose = _pose(jaw6)
 
         hand_w = C.OUTPUT_HAND_HM_SHAPE[2]
         lhand_joints = torch.cat((hand_w - 1 - hand_joints[:b, :, :1], hand_joints[:b, :, 1:]), dim=2)
