@@ -8,10 +8,6 @@ import torch
 
 from muc_ros.geometry.types import SmplxParams, stack_params
 
-BODY_ARGS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "leye_pose",
-             "reye_pose", "betas", "expression", "transl")
-
-
 def params_to_tensors(params: Sequence[SmplxParams], dtype: torch.dtype = torch.float32) -> Dict[str, torch.Tensor]:
     """Stack SmplxParams into body-layer keyword tensors (B, n)."""
     return {name: torch.as_tensor(value, dtype=dtype) for name, value in stack_params(params).items()}

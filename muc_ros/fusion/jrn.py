@@ -23,7 +23,6 @@ from muc_ros.fusion.mixing import mix_rotations, normalise_scores
 
 NUM_BODY = 21
 NUM_HAND = 15
-NUM_FUSED = NUM_BODY + 2 * NUM_HAND + 1  # 52: body, left hand, right hand, jaw
 CAMERA_TOKEN = 1
 JAW_TOKEN = 3
 FIRST_BODY_TOKEN = 7  # token of body joint 1 (left_hip); token 6 is the pelvis
@@ -59,8 +58,6 @@ class JointReweighting(nn.Module):
             raise ValueError(f"JRN: needs at least {FIRST_BODY_TOKEN + NUM_BODY} task tokens, got {num_task}")
         if num_hand not in (2, 2 * NUM_HAND):
             raise ValueError(f"JRN: hand tokens must number 2 or {2 * NUM_HAND}, got {num_hand}")
-        self.task_shape = (num_task, dim)
-        self.hand_shape = (num_hand, dim_hand)
         self.body_embed = nn.Parameter(torch.randn(NUM_BODY + 1, embed) * 0.1)
         self.hand_embed = nn.Parameter(torch.randn(2 * NUM_HAND, embed) * 0.1)
         self.mlp_body = _mlp(2 * dim + 3 + embed, hidden, 1)

@@ -57,7 +57,6 @@ class SurfaceMaps:
         sub_faces, corner_sub = np.unique(corner_face[keep], return_inverse=True)
         self.faces = torch.as_tensor(faces[sub_faces])  # (Fs, 3) full-mesh vertex ids
         self._corners = [self.faces[:, k].contiguous() for k in range(3)]  # 3 x (Fs,): first, second, third
-        self.num_needed = len(needed)
         # (U, Fs): vertex normal = sum of the (area-weighted) normals of the faces around it
         self._vertex_sum = _csr(local[corner_vertex[keep]], corner_sub, np.ones(len(corner_sub)),
                                 (len(needed), len(sub_faces)))

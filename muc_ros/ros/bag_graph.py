@@ -29,11 +29,6 @@ def message_class(msgtype: str) -> Type:
                          f"with {name}); install or build the package '{package}'") from None
 
 
-def _duration(t: QosTime) -> Duration:
-    ns = t.sec * NS_PER_S + t.nsec
-    return Duration(nanoseconds=0 if ns >= _INFINITE_NS else ns)
-
-
 def publisher_qos(profiles: Sequence[Qos], default_depth: int = 10) -> QoSProfile:
     """The QoS to replay a topic with: the recorded offered profiles' common denominator.
 

@@ -61,7 +61,7 @@ def ros_args(config: Path, entry: NodeEntry, log_level: str) -> List[str]:
 
 
 def run_in_process(config: Path, layout: List[NodeEntry], log_level: str) -> int:
-    """All nodes in this process, one multi-threaded executor."""
+    """All nodes in this process, each spun by a single-threaded executor on a thread of its own (ros.spin.run_nodes)."""
     from muc_ros.ros.encoder_node import EncoderNode
     from muc_ros.ros.fusion_node import FusionNode
     from muc_ros.ros.spin import run_nodes

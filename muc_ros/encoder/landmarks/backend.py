@@ -21,9 +21,6 @@ from muc_ros.encoder.landmarks.estimator import ENCODER_NAME, ENCODER_VERSION, L
 from muc_ros.encoder.landmarks.tokens import token_shapes
 from muc_ros.geometry.types import ImageFrame, InvalidInput, ViewEstimate
 
-#: the fusion checkpoint trained for this backend's token space (muc_ros/data/)
-FUSION_CHECKPOINT = "fusion_landmarks.pt"
-
 
 class LandmarkEncoder(EncoderBackend):
     """See the module docstring.
@@ -40,7 +37,6 @@ class LandmarkEncoder(EncoderBackend):
 
     name = ENCODER_NAME
     version = ENCODER_VERSION
-    fusion_checkpoint = FUSION_CHECKPOINT
 
     def __init__(self, body_model=None, body_model_path: Optional[str] = None,
                  intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,

@@ -47,26 +47,23 @@ _FIRST_TIP = {"left": 66, "right": 71}  # thumb, index, middle, ring, pinky
 _TIP_ORDER = ("thumb", "index", "middle", "ring", "pinky")
 
 
-def _hand_tables() -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(hand joint of each landmark or -1 for tips (21,), parent landmark (21,), joint each bone hangs from (21,)).
+def _hand_tables() -> Tuple[np.ndarray, np.ndarray]:
+    """(parent landmark (21,), hand joint each bone hangs from (21,)), -1 for the wrist.
 
     Hand joints: 0 = wrist, 1 + 3 f + k = SMPL-X finger f (SMPLX_FINGERS), segment k.
     """
-    joint_at = np.full(NUM_HAND_LANDMARKS, -1)
     parent = np.full(NUM_HAND_LANDMARKS, -1)
     hangs_from = np.full(NUM_HAND_LANDMARKS, -1)
-    joint_at[0] = 0
     for f, finger in enumerate(MEDIAPIPE_FINGERS):
         base = 1 + 3 * SMPLX_FINGERS.index(finger)
         for k in range(4):
             i = 1 + 4 * f + k
             parent[i] = 0 if k == 0 else i - 1
             hangs_from[i] = 0 if k == 0 else base + k - 1
-            joint_at[i] = base + k if k < 3 else -1
-    return joint_at, parent, hangs_from
+    return parent, hangs_from
 
 
-JOINT_OF_LANDMARK, PARENT_LANDMARK, BONE_JOINT = _hand_tables()
+PARENT_LANDMARK, BONE_JOINT = _hand_tables()
 #: (16,) parent of each hand joint (-1 for the wrist)
 HAND_JOINT_PARENTS = np.array([-1] + [0 if k == 0 else 1 + 3 * f + k - 1 for f in range(5) for k in range(3)])
 _BONES = np.arange(1, NUM_HAND_LANDMARKS)  # every landmark but the wrist ends one bone
