@@ -8,12 +8,14 @@ pairs). The first view of a pair is its reference view. Tensors (B samples, V vi
     inputs   task_tokens (B,V,T,D)  hand_tokens (B,V,H,Dh)  camera (B,V,3)  mask (B,V) bool
              pose (B,V,52,3) rad  global_orient (B,V,3) rad  transl (B,V,3) m
              betas (B,V,NB)  expression (B,V,NE)
+             confidence (B,V,52) the encoder's per-joint confidence in [0, 1] (1 where it gives none)
     truth    gt_pose (B,52,3)  gt_betas (B,NB)  gt_expression (B,NE)  gt_global_orient (B,V,3)
              gt_transl (B,V,3)  gt_joints (B,V,55,3) m, each view's camera frame
              rest_joints (B,55,3) m, zero pose, true betas and expression
-    oracle   sigma_pose (B,V,52) rad  sigma_betas (B,V,NB)  sigma_expression (B,V,NE)  (simulator only)
+    oracle   sigma_pose (B,V,52) rad  sigma_betas (B,V,NB)  sigma_expression (B,V,NE)
+             failure (B,V) int64 bit mask of the view's failures (sim.noise.FAILURE_*)  (simulator only)
 
-Pose joints follow FusedBody.joint_weights: 21 body, 15 left hand, 15 right hand, jaw.
+Pose joints follow FusedBody.joint_weights (FUSED_JOINTS): 21 body, 15 left hand, 15 right hand, jaw.
 """
 
 from __future__ import annotations
@@ -25,19 +27,30 @@ import numpy as np
 import torch
 
 from muc_ros.body.body_io import run_body
+from muc_ros.body.skeleton import JOINT_NAMES, LEFT_HAND_JOINTS, RIGHT_HAND_JOINTS
 from muc_ros.geometry.types import BodyGroundTruth, InvalidInput, SmplxParams, ViewEstimate
 
+# The fused joints (skeleton indices) in FusedBody.joint_weights order: 21 body, 15 + 15 hand, jaw.
+FUSED_JOINTS = list(range(1, 22)) + LEFT_HAND_JOINTS + RIGHT_HAND_JOINTS + [JOINT_NAMES.index("jaw")]
+NUM_FUSED_JOINTS = len(FUSED_JOINTS)  # 52
+FORMAT = "muc_ros.fusion_tensors/2"
 INPUT_KEYS = ("task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "betas",
-              "expression")
+              "expression", "confidence")
 TRUTH_KEYS = ("gt_pose", "gt_betas", "gt_expression", "gt_global_orient", "gt_transl", "gt_joints", "rest_joints")
-ORACLE_KEYS = ("sigma_pose", "sigma_betas", "sigma_expression")
+ORACLE_KEYS = ("sigma_pose", "sigma_betas", "sigma_expression", "failure")
 _VIEW_KEYS = {"task_tokens", "hand_tokens", "camera", "mask", "pose", "global_orient", "transl", "betas",
-              "expression", "gt_global_orient", "gt_transl", "gt_joints", *ORACLE_KEYS}
+              "expression", "confidence", "gt_global_orient", "gt_transl", "gt_joints", *ORACLE_KEYS}
 
 
 def fused_pose_of(params: SmplxParams) -> np.ndarray:
     """(52, 3) body, left hand, right hand and jaw rotations of one SmplxParams, radians."""
     return np.concatenate([params.body_pose, params.left_hand_pose, params.right_hand_pose, params.jaw_pose]).reshape(52, 3)
+
+
+def fused_confidence_of(view: ViewEstimate) -> np.ndarray:
+    """(52,) float32 the view's joint_confidence at FUSED_JOINTS; all ones when the encoder publishes none."""
+    conf = np.asarray(view.joint_confidence, np.float32)
+    return conf[FUSED_JOINTS] if conf.size else np.ones(NUM_FUSED_JOINTS, np.float32)
 
 
 @dataclass
@@ -71,13 +84,16 @@ class FusionTensors:
         return FusionTensors({n: (v[:, :k] if n in _VIEW_KEYS else v) for n, v in self.data.items()})
 
     def save(self, path: str) -> None:
-        torch.save({"format": "muc_ros.fusion_tensors/1", "data": self.data}, path)
+        torch.save({"format": FORMAT, "data": self.data}, path)
 
     @classmethod
     def load(cls, path: str) -> "FusionTensors":
         blob = torch.load(path, map_location="cpu", weights_only=True)
-        if not isinstance(blob, dict) or blob.get("format") != "muc_ros.fusion_tensors/1":
-            raise ValueError(f"{path}: not a muc_ros fusion dataset cache")
+        found = blob.get("format") if isinstance(blob, dict) else None
+        if found != FORMAT:
+            hint = "; it was made by an older muc_ros (another simulator): delete it to regenerate" if (
+                isinstance(found, str) and found.startswith("muc_ros.fusion_tensors/")) else ""
+            raise ValueError(f"{path}: not a muc_ros fusion dataset cache of format {FORMAT} (found {found!r}){hint}")
         return cls(blob["data"])
 
     @classmethod
@@ -120,6 +136,7 @@ def _chunk_tensors(pairs: List[Tuple[List[ViewEstimate], BodyGroundTruth]], sigm
         cols["transl"].append(_pad([v.params.transl for v in views], n))
         cols["betas"].append(_pad([v.params.betas for v in views], n))
         cols["expression"].append(_pad([v.params.expression for v in views], n))
+        cols["confidence"].append(_pad([fused_confidence_of(v) for v in views], n))
         cols["gt_pose"].append(fused_pose_of(gt.world_params))
         cols["gt_betas"].append(gt.world_params.betas)
         cols["gt_expression"].append(gt.world_params.expression)
@@ -133,6 +150,8 @@ def _chunk_tensors(pairs: List[Tuple[List[ViewEstimate], BodyGroundTruth]], sigm
         for key, attr in zip(ORACLE_KEYS, ("pose_sigma", "betas_sigma", "expression_sigma")):
             data[key] = torch.as_tensor(np.stack([_pad([getattr(s, attr).astype(np.float32) for s in ss], max_views)
                                                   for ss in sigmas]))
+        data["failure"] = torch.as_tensor(np.stack([np.pad(np.array([s.failure for s in ss], np.int64),
+                                                           (0, max_views - len(ss))) for ss in sigmas]))
     return FusionTensors(data)
 
 

@@ -7,9 +7,11 @@
 fuse() is fuse_many() of one set. A batch pads every set to its largest view count; the padding is
 masked (weight 0), so each set's result is what it would be alone.
 
-Modes: "average" (plain mean of the views' pose, betas and expression), "jrn" (JRN pose, mean
-betas / expression), "jrn+srn" (JRN pose, SRN betas / expression). Mixing of rotations:
-"axis_angle" (the paper's) or "so3" (chordal L2 mean).
+Modes: the networks "jrn" (JRN pose, mean betas / expression) and "jrn+srn" (JRN pose, SRN betas /
+expression), or a baseline without learning (baselines.py): "average" (plain mean of the views'
+pose, betas and expression), "median" (per-joint chordal L1 median, robust to a gross view),
+"chordal_mean", "confidence", "confidence_median". Mixing of rotations ("average" and the
+networks): "axis_angle" (the paper's) or "so3" (chordal L2 mean).
 
 Root orientation, translation and eye poses are not fused (the cameras are uncalibrated): they
 are the reference view's. If the reference camera is not among the valid views, the first valid
@@ -28,11 +30,16 @@ import numpy as np
 import torch
 
 from muc_ros.body.body_io import run_body
-from muc_ros.fusion.data import fused_pose_of
-from muc_ros.fusion.mixing import MIXING_MODES, mix_rotations, mix_vectors
+from muc_ros.fusion.baselines import BASELINES, BatchFusion, baseline_fusion, uniform_weights
+from muc_ros.fusion.data import fused_confidence_of, fused_pose_of
+from muc_ros.fusion.mixing import MIXING_MODES, mix_vectors
 from muc_ros.fusion.model import MucFusion, default_checkpoint, load_model
 from muc_ros.fusion.surface import BODY_CHUNK, SurfaceMaps
-from muc_ros.geometry.types import FUSION_MODES, FusedBody, InvalidInput, SmplxParams, ViewEstimate
+from muc_ros.geometry.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
+
+NETWORK_MODES = ("jrn", "jrn+srn")
+# The node's fusion_mode choices (geometry.types.FUSION_MODES) and the evaluation baselines.
+PIPELINE_MODES = BASELINES + NETWORK_MODES
 
 
 @dataclass
@@ -48,19 +55,6 @@ class FusionOutput:
 
 
 @dataclass
-class BatchFusion:
-    """Fused parameters of a batch (tensors): pose (B,52,3) rad, betas (B,NB), expression (B,NE) and
-    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE)."""
-
-    pose: torch.Tensor
-    betas: torch.Tensor
-    expression: torch.Tensor
-    joint_weights: torch.Tensor
-    betas_weights: torch.Tensor
-    expression_weights: torch.Tensor
-
-
-@dataclass
 class PreparedSet:
     """A checked synchronised set (FusionPipeline.prepare): its valid views (input order), the
     reference view, the stamp (ns), the masked views (camera_id -> reason), the checks' time (ms)."""
@@ -72,15 +66,10 @@ class PreparedSet:
     check_ms: float
 
 
-def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:
-    """(B, V, k) equal weights over the valid views of mask (B, V)."""
-    return (mask.float() / mask.sum(1, keepdim=True).clamp_min(1))[..., None].expand(-1, -1, k)
-
-
 def check_modes(mode: str, mixing: str) -> None:
-    """ValueError unless mode is one of FUSION_MODES and mixing one of MIXING_MODES."""
-    if mode not in FUSION_MODES:
-        raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
+    """ValueError unless mode is one of PIPELINE_MODES and mixing one of MIXING_MODES."""
+    if mode not in PIPELINE_MODES:
+        raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(PIPELINE_MODES)})")
     if mixing not in MIXING_MODES:
         raise ValueError(f"unknown mixing '{mixing}' (allowed: {', '.join(MIXING_MODES)})")
 
@@ -90,13 +79,11 @@ def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Di
     """Fuse stacked views (data keys as in fusion.data: task_tokens, hand_tokens, camera, mask, pose,
     betas, expression). The one code path the live pipeline, training checks and evaluation share."""
     check_modes(mode, mixing)
+    if mode in BASELINES:
+        return baseline_fusion(mode, data, mixing)
     mask = data["mask"]
-    if mode == "average":
-        jw = uniform_weights(mask, 52)
-        pose = mix_rotations(data["pose"], jw, mixing)
-    else:
-        jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
-        jw, pose = jrn.weights, jrn.pose
+    jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
+    jw, pose = jrn.weights, jrn.pose
     if mode == "jrn+srn":
         srn = model.srn(maps.views(pose, data["betas"], data["expression"], mask), data["task_tokens"], data["camera"],
                         data["betas"], data["expression"], mask)
@@ -141,7 +128,7 @@ class FusionPipeline:
             body_model = load_body_model(path=body_model_path)
         checkpoint = checkpoint or default_checkpoint(encoder_name)
         model = None
-        if mode != "average":
+        if mode in NETWORK_MODES:
             model, _ = load_model(checkpoint, encoder_token_shapes, encoder_name)
         return cls(model, body_model, mode, mixing, checkpoint)
 
@@ -253,6 +240,7 @@ class FusionPipeline:
             "betas": t(lambda v: v.params.betas),
             "expression": t(lambda v: v.params.expression),
             "camera": t(lambda v: v.camera_estimate),
+            "confidence": t(fused_confidence_of),
         }
         if self.model is not None:
             data["task_tokens"] = t(lambda v: v.task_tokens)
