@@ -2,8 +2,10 @@
 
 It stands in for a real single-view encoder in tests, benchmarks and synthetic bags. It reads
 ImageFrame.ground_truth (the world body and the camera poses) and ignores the pixels except for
-their size. Errors follow muc_ros.sim.noise (occlusion, distance, size, facing, gross failures);
-tokens follow muc_ros.sim.tokens. Output is deterministic for a (seed, stamp, camera id) triple.
+their size. Errors follow muc_ros.sim.noise (occlusion, distance, size, facing, blur, hidden
+difficulty, depth ambiguity, structured failures, a shared bias); tokens and the published
+joint_confidence follow muc_ros.sim.tokens. Output is deterministic for a (seed, stamp, camera id)
+triple.
 
 Intrinsics: pass `intrinsics={camera_id: (fx, fy, cx, cy)}` (pixels) for the rig's cameras; a
 camera without an entry gets fx = fy = width / (2 tan(30 deg)) (60 degree horizontal field of view)

@@ -26,11 +26,14 @@ class ViewGeometry:
     """One camera's view of one body (all from the true pose).
 
     joints_camera (55, 3) metres in the optical frame; uv (55, 2) pixels; in_image (55,) bool;
-    occlusion (55,) in [0, 1]; body_size_px: larger side of the projected skeleton's box;
-    truncation: fraction of the 22 body joints outside the image; hand_size_px (2,) left, right;
+    occlusion (55,) in [0, 1]; body_size_px: larger side of the whole projected skeleton's box
+    (inside the image or not: how large the person is, a cause of errors); visible_size_px: the same
+    for the body joints inside the image (what a detector's box shows); hand_size_px (2,) left, right;
     face_size_px; face_facing: cosine between the face's forward direction and the direction to
     the camera (1 = frontal, -1 = seen from behind); palm_facing (2,): same for the palms;
-    body_box, face_box, hand_boxes (2, 4): [x_min, y_min, x_max, y_max] pixels, clipped to the image.
+    body_box: the box of the body joints inside the image (a detector's person box; the clipped
+    whole-skeleton box when none is inside); face_box, hand_boxes (2, 4): [x_min, y_min, x_max, y_max]
+    pixels, clipped to the image.
     """
 
     camera: Camera
@@ -39,7 +42,7 @@ class ViewGeometry:
     in_image: np.ndarray
     occlusion: np.ndarray
     body_size_px: float
-    truncation: float
+    visible_size_px: float
     hand_size_px: np.ndarray
     face_size_px: float
     face_facing: float
@@ -91,6 +94,9 @@ def observe(joints_world: np.ndarray, cameras: List[Camera]) -> List[ViewGeometr
         in_image = (jc[:, 2] > 0.1) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
         body_uv = uv[BODY_JOINTS]
         extent = body_uv.max(0) - body_uv.min(0)
+        inside = in_image[BODY_JOINTS]
+        visible_uv = body_uv[inside] if inside.any() else body_uv
+        visible = visible_uv.max(0) - visible_uv.min(0) if inside.any() else np.zeros(2)
         to_cam_head = _unit(cam.center - joints_world[_J["head"]])
         hand_depths = np.maximum(jc[[_J["left_wrist"], _J["right_wrist"]], 2], 0.1)
         hand_boxes = np.stack([_box(uv[[_J[f"{s}_wrist"]] + ids], 2.0, cam, square=True)
@@ -106,12 +112,12 @@ def observe(joints_world: np.ndarray, cameras: List[Camera]) -> List[ViewGeometr
                 in_image=in_image,
                 occlusion=occ,
                 body_size_px=float(extent.max()) * BODY_BOX_MARGIN,
-                truncation=float(1.0 - in_image[BODY_JOINTS].mean()),
+                visible_size_px=float(visible.max()) * BODY_BOX_MARGIN,
                 hand_size_px=cam.fx * HAND_LENGTH_M / hand_depths,
                 face_size_px=face_size_px,
                 face_facing=float(forward @ to_cam_head),
                 palm_facing=(palms * to_cam_hands).sum(-1),
-                body_box=_box(body_uv, BODY_BOX_MARGIN, cam),
+                body_box=_box(visible_uv, BODY_BOX_MARGIN, cam),
                 face_box=_box(np.stack([face_center - 0.5 * face_size_px, face_center + 0.5 * face_size_px]), 1.5, cam),
                 hand_boxes=hand_boxes,
             )
