@@ -14,8 +14,13 @@ examples:
   muc-ros eval --bags my_rig_test.mcap           # ViewEstimate topics + ground_truth topic
 
 Writes results.json, results.md (table by number of cameras, ablation: single view, best single
-view, plain averaging, JRN, JRN+SRN with both rotation mixings, oracle inverse-variance weights)
-and error_vs_cameras.png. The test set's seed (default 777) is disjoint from the training seeds.
+view, the baselines without learning -- axis-angle average, chordal mean, chordal L1 median, the
+encoder's confidence as weights (mean and median) --, JRN, JRN+SRN with both rotation mixings,
+oracle inverse-variance weights), the targets against the strongest baseline, the leakage probe
+(how much of each view's error its own tokens predict, muc_ros/eval/leakage.py) and
+error_vs_cameras.png. Metrics: PA-MPJPE, MPJPE, PA-MPVPE (all, hands, face) in mm and the body
+joints' geodesic rotation error in degrees. The test set's seed (default 777) is disjoint from the
+training seeds.
 """
 
 
@@ -43,6 +48,7 @@ def run_eval(args: argparse.Namespace) -> int:
 
     from muc_ros.body import load_body_model
     from muc_ros.eval.benchmark import check_targets, evaluate
+    from muc_ros.eval.leakage import LEAKAGE_CEILING, leakage_probe
     from muc_ros.eval.report import markdown_tables, write_report
     from muc_ros.fusion.model import load_model
 
@@ -56,11 +62,15 @@ def run_eval(args: argparse.Namespace) -> int:
         return 2
     results = evaluate(model, body, data, args.cameras, args.mixing, progress=not args.quiet)
     targets = check_targets(results, args.cameras)
+    leakage = None
+    if len(data) >= 5:  # enough samples to split for the probe
+        probe = leakage_probe(data.data)
+        leakage = {"r2": probe.r2, "oracle_r2": probe.oracle_r2, "ceiling": LEAKAGE_CEILING, "rows": probe.rows}
     meta = {"checkpoint": args.checkpoint or "shipped default", "mixing": args.mixing, "samples": len(data),
             "body_model": "embedded" if body.is_embedded else body.path, "source": source,
             "checkpoint_metrics": blob.get("metrics", {})}
-    paths = write_report(results, targets, meta, args.out)
-    print(markdown_tables(results, targets))
+    paths = write_report(results, targets, meta, args.out, leakage)
+    print(markdown_tables(results, targets, leakage))
     print("written: " + ", ".join(paths.values()))
     return 0
 

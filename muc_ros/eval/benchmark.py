@@ -4,13 +4,18 @@ For k = 1..K cameras each sample uses its first k views (view 0 is the reference
 orientation and translation place the fused body). Methods:
     single      each view alone, averaged over the k views (the "1 cam" numbers)
     best_single per sample the single view with the lowest PA-MPJPE (an oracle pick)
-    average     plain mean of pose (axis-angle), betas and expression
+    average, chordal_mean, median, confidence, confidence_median
+                the baselines without learning (fusion.baselines): axis-angle mean, chordal L2
+                mean, chordal L1 median, the encoder's per-joint confidence as weights (mean, median)
     jrn         JRN pose, mean betas / expression
     jrn+srn     JRN pose, SRN betas / expression
     jrn+srn:<m> the same with the other rotation mixing <m> (so3 or axis_angle)
     oracle      per joint / coefficient weights proportional to the simulator's true inverse error
-                variance 1 / sigma^2 (the limit of linear fusion; needs the simulator's noise levels)
-Metrics (mm): PA-MPJPE and MPJPE (22 body joints), PA-MPVPE of all vertices, hands and face.
+                variance 1 / sigma^2, chordal mean (the limit of weighted fusion; needs the
+                simulator's noise levels)
+Metrics: PA-MPJPE and MPJPE (22 body joints), PA-MPVPE of all vertices, hands and face (mm), and
+the body joints' geodesic rotation error (degrees). A gain is claimed against the strongest
+baseline (the lowest PA-MPJPE of BASELINES at that number of cameras), named in the targets.
 """
 
 from __future__ import annotations
@@ -20,29 +25,33 @@ from typing import Dict, List, Optional, Sequence
 import torch
 from tqdm import tqdm
 
-from muc_ros.eval.metrics import mpjpe, pa_mpjpe, pa_mpvpe
+from muc_ros.eval.metrics import body_geodesic_deg, mpjpe, pa_mpjpe, pa_mpvpe
+from muc_ros.fusion.baselines import BASELINES, BatchFusion, fuse_with_weights
 from muc_ros.fusion.data import FusionTensors
-from muc_ros.fusion.mixing import mix_rotations, mix_vectors
 from muc_ros.fusion.model import MucFusion
-from muc_ros.fusion.pipeline import BatchFusion, fuse_batch
+from muc_ros.fusion.pipeline import fuse_batch
 from muc_ros.fusion.surface import SurfaceMaps
 
-METRICS = ("pa_mpjpe", "mpjpe", "pa_mpvpe", "pa_mpvpe_hands", "pa_mpvpe_face")
-FUSED_METHODS = ("average", "jrn", "jrn+srn", "jrn+srn:other", "oracle")
+METRICS = ("pa_mpjpe", "mpjpe", "pa_mpvpe", "pa_mpvpe_hands", "pa_mpvpe_face", "body_geodesic_deg")
+NETWORK_METHODS = ("jrn", "jrn+srn", "jrn+srn:other")
+FUSED_METHODS = BASELINES + NETWORK_METHODS + ("oracle",)
 OTHER_MIXING = {"axis_angle": "so3", "so3": "axis_angle"}
 
 
 def synthetic_test_set(body_model, samples: int, cameras: int, seed: int, cache: Optional[str] = None,
                        progress: bool = False) -> FusionTensors:
     """The held-out synthetic test set (simulated encoder, `cameras` views per sample), cached in
-    `cache`/test_seed<seed>_n<samples>_v<cameras>.pt when a folder is given."""
+    `cache`/test_<simulator version>_seed<seed>_n<samples>_v<cameras>.pt when a folder is given."""
     import os
 
     from muc_ros.fusion.data import tensors_from_samples
     from muc_ros.sim.dataset import generate_samples
     from muc_ros.sim.tokens import token_shapes
 
-    path = os.path.join(cache, f"test_seed{seed}_n{samples}_v{cameras}.pt") if cache else None
+    from muc_ros.sim.views import ENCODER_VERSION
+
+    tag = ENCODER_VERSION.split("/")[0]  # a cache of another simulator is never reused
+    path = os.path.join(cache, f"test_{tag}_seed{seed}_n{samples}_v{cameras}.pt") if cache else None
     if path and os.path.isfile(path):
         return FusionTensors.load(path)
     data = tensors_from_samples(generate_samples(body_model, samples, cameras, seed, progress=progress), body_model,
@@ -54,14 +63,14 @@ def synthetic_test_set(body_model, samples: int, cameras: int, seed: int, cache:
 
 
 def oracle_fusion(data: Dict[str, torch.Tensor]) -> BatchFusion:
-    """Weights proportional to the true inverse error variance, normalised over the valid views."""
+    """Weights proportional to the true inverse error variance, normalised over the valid views;
+    chordal mean of the rotations, weighted means of betas and expression."""
     def weights(sigma: torch.Tensor) -> torch.Tensor:
         inv = sigma.clamp_min(1e-6).pow(-2) * data["mask"][..., None]
         return inv / inv.sum(1, keepdim=True)
 
-    jw, bw, ew = weights(data["sigma_pose"]), weights(data["sigma_betas"]), weights(data["sigma_expression"])
-    return BatchFusion(mix_rotations(data["pose"], jw), mix_vectors(data["betas"], bw), mix_vectors(data["expression"], ew),
-                       jw, bw, ew)
+    return fuse_with_weights(data, weights(data["sigma_pose"]), weights(data["sigma_betas"]),
+                             weights(data["sigma_expression"]))
 
 
 def _body_kwargs(pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tensor, global_orient: torch.Tensor,
@@ -71,12 +80,14 @@ def _body_kwargs(pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tens
                 transl=transl)
 
 
-def _scores(body_model, kwargs: Dict[str, torch.Tensor], truth) -> Dict[str, torch.Tensor]:
+def _scores(body_model, kwargs: Dict[str, torch.Tensor], truth, pose: torch.Tensor,
+            true_pose: torch.Tensor) -> Dict[str, torch.Tensor]:
     out = body_model(**kwargs)
     joints = out.skinned_joints
     mv = pa_mpvpe(out.vertices, truth.vertices, body_model.vertex_region)
     return {"pa_mpjpe": pa_mpjpe(joints, truth.skinned_joints), "mpjpe": mpjpe(joints, truth.skinned_joints),
-            "pa_mpvpe": mv["all"], "pa_mpvpe_hands": mv["hands"], "pa_mpvpe_face": mv["face"]}
+            "pa_mpvpe": mv["all"], "pa_mpvpe_hands": mv["hands"], "pa_mpvpe_face": mv["face"],
+            "body_geodesic_deg": body_geodesic_deg(pose, true_pose)}
 
 
 def evaluate(model: Optional[MucFusion], body_model, data: FusionTensors, max_cameras: int = 4, mixing: str = "axis_angle",
@@ -88,7 +99,7 @@ def evaluate(model: Optional[MucFusion], body_model, data: FusionTensors, max_ca
         raise ValueError(f"evaluate: every test sample needs {max_cameras} valid views")
     maps = SurfaceMaps(body_model, model.config.srn_map_size) if model is not None else None
     methods = [m.replace("other", OTHER_MIXING[mixing]) for m in FUSED_METHODS
-               if (m != "oracle" or data.has_oracle) and (model is not None or m in ("average", "oracle"))]
+               if (m != "oracle" or data.has_oracle) and (model is not None or m not in NETWORK_METHODS)]
     sums: Dict[str, Dict[str, Dict[str, float]]] = {}
 
     def add(k: int, method: str, scores: Dict[str, torch.Tensor]) -> None:
@@ -109,7 +120,8 @@ def evaluate(model: Optional[MucFusion], body_model, data: FusionTensors, max_ca
                 truth_c = truth if c == 0 else body_model(**_body_kwargs(d["gt_pose"], d["gt_betas"], d["gt_expression"],
                                                                            d["gt_global_orient"][:, c], d["gt_transl"][:, c]))
                 single.append(_scores(body_model, _body_kwargs(d["pose"][:, c], d["betas"][:, c], d["expression"][:, c],
-                                                               d["global_orient"][:, c], d["transl"][:, c]), truth_c))
+                                                               d["global_orient"][:, c], d["transl"][:, c]), truth_c,
+                                      d["pose"][:, c], d["gt_pose"]))
             for k in range(1, max_cameras + 1):
                 add(k, "single", {m: torch.stack([s[m] for s in single[:k]]).mean(0) for m in METRICS})
                 best = torch.stack([s["pa_mpjpe"] for s in single[:k]]).argmin(0)
@@ -125,31 +137,45 @@ def evaluate(model: Optional[MucFusion], body_model, data: FusionTensors, max_ca
                         mode, _, alt = method.partition(":")
                         fused = fuse_batch(model, maps, dk, mode, alt or mixing)
                     add(k, method, _scores(body_model, _body_kwargs(fused.pose, fused.betas, fused.expression,
-                                                                   d["global_orient"][:, 0], d["transl"][:, 0]), truth))
+                                                                   d["global_orient"][:, 0], d["transl"][:, 0]), truth,
+                                           fused.pose, d["gt_pose"]))
             bar.update(b)
     bar.close()
     n = len(data)
     return {k: {meth: {m: v / n for m, v in row.items()} for meth, row in table.items()} for k, table in sums.items()}
 
 
-def check_targets(results: Dict[str, Dict[str, Dict[str, float]]], cameras: int = 4) -> Dict[str, object]:
-    """The issue's targets, measured: gains over averaging at `cameras` views, monotone fall, gap to oracle."""
+def strongest_baseline(table: Dict[str, Dict[str, float]], metric: str = "pa_mpjpe") -> str:
+    """The baseline without learning with the lowest `metric` in one k's table."""
+    present = [m for m in BASELINES if m in table]
+    return min(present, key=lambda m: table[m][metric])
+
+
+def check_targets(results: Dict[str, Dict[str, Dict[str, float]]], cameras: int = 4,
+                  method: str = "jrn+srn") -> Dict[str, object]:
+    """The issue's targets, measured at `cameras` views: gains of `method` over the strongest
+    baseline (PA-MPJPE, and body geodesic error against the baseline strongest in it), monotone
+    fall, gap to the oracle."""
     top = results[str(cameras)]
     out: Dict[str, object] = {}
-    if "jrn+srn" in top:
-        avg, ours = top["average"], top["jrn+srn"]
-        out["gain_pa_mpjpe_vs_average"] = 1.0 - ours["pa_mpjpe"] / avg["pa_mpjpe"]
-        out["gain_pa_mpvpe_vs_average"] = 1.0 - ours["pa_mpvpe"] / avg["pa_mpvpe"]
-        series = [results[str(k)]["jrn+srn"]["pa_mpjpe"] for k in range(1, cameras + 1)]
-        out["falls_every_step"] = all(b < a for a, b in zip(series, series[1:]))
-        out["beats_best_single"] = ours["pa_mpjpe"] < top["best_single"]["pa_mpjpe"]
-        if "oracle" in top:
-            out["gap_to_oracle_pa_mpjpe_mm"] = ours["pa_mpjpe"] - top["oracle"]["pa_mpjpe"]
-            out["gap_to_oracle_pa_mpvpe_mm"] = ours["pa_mpvpe"] - top["oracle"]["pa_mpvpe"]
+    if method not in top:
+        return out
+    ours = top[method]
+    for metric, label in (("pa_mpjpe", "pa_mpjpe"), ("body_geodesic_deg", "body_geodesic")):
+        best = strongest_baseline(top, metric)
+        out[f"strongest_baseline_{label}"] = best
+        out[f"gain_{label}_vs_strongest_baseline"] = 1.0 - ours[metric] / top[best][metric]
+    out["gain_pa_mpjpe_vs_average"] = 1.0 - ours["pa_mpjpe"] / top["average"]["pa_mpjpe"]
+    series = [results[str(k)][method]["pa_mpjpe"] for k in range(1, cameras + 1)]
+    out["falls_every_step"] = all(b < a for a, b in zip(series, series[1:]))
+    out["beats_best_single"] = ours["pa_mpjpe"] < top["best_single"]["pa_mpjpe"]
+    if "oracle" in top:
+        out["gap_to_oracle_pa_mpjpe_mm"] = ours["pa_mpjpe"] - top["oracle"]["pa_mpjpe"]
+        out["gap_to_oracle_body_geodesic_deg"] = ours["body_geodesic_deg"] - top["oracle"]["body_geodesic_deg"]
     return out
 
 
 def method_order(results) -> Sequence[str]:
     present = set().union(*(set(t) for t in results.values()))
-    order = ("single", "best_single", "average", "jrn", "jrn+srn", "jrn+srn:so3", "jrn+srn:axis_angle", "oracle")
+    order = ("single", "best_single") + BASELINES + ("jrn", "jrn+srn", "jrn+srn:so3", "jrn+srn:axis_angle", "oracle")
     return [m for m in order if m in present]

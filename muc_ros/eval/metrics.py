@@ -3,7 +3,8 @@
 MPJPE: mean joint distance after aligning the pelvis (root-relative). PA-MPJPE / PA-MPVPE: mean
 distance after Procrustes alignment (rotation, translation and scale, Umeyama 1991) of each
 sample's point set to the truth. Hands and face are aligned on their own vertices, as in the
-SMPLer-X / AGORA protocol.
+SMPLer-X / AGORA protocol. Body geodesic error: mean angle (degrees) between the estimated and true
+local rotations of the 21 body joints, which no alignment touches.
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ from typing import Dict
 
 import torch
 
-from muc_ros.body.skeleton import REGION_FACE, REGION_LEFT_HAND, REGION_RIGHT_HAND
+from muc_ros.body.skeleton import NUM_BODY_JOINTS, REGION_FACE, REGION_LEFT_HAND, REGION_RIGHT_HAND
+from muc_ros.geometry.rotations import geodesic_angle
 
 BODY_JOINTS = slice(0, 22)  # pelvis + 21 body joints of the 55 skinned joints
 
@@ -66,3 +68,10 @@ def pa_mpvpe(pred_vertices: torch.Tensor, true_vertices: torch.Tensor, region: t
     t = true_vertices[:, idx]
     out["face"] = mean_distance_mm(procrustes_align(pred_vertices[:, idx], t), t)
     return out
+
+
+def body_geodesic_deg(pose: torch.Tensor, true_pose: torch.Tensor) -> torch.Tensor:
+    """(B,) mean geodesic error (degrees) of the 21 body joints; pose, true_pose (B, >=21, 3) local
+    axis-angle, body joints first (FusedBody order or SMPL-X body_pose)."""
+    angle = geodesic_angle(pose[:, :NUM_BODY_JOINTS].double(), true_pose[:, :NUM_BODY_JOINTS].double())
+    return torch.rad2deg(angle).mean(1).to(pose.dtype)

@@ -1,0 +1,126 @@
+"""Leakage probe: how much of a view's per-joint error its own fusion inputs predict.
+
+A simulator leaks when the cues it gives the fusion network (tokens, camera estimate, confidence)
+are computed from the quantities its errors are drawn from: then any network reads the answer off
+its input, and a gain over robust baselines measures the leak, not the method. The probe fits a
+small model to exactly what the JRN sees of one view and one joint,
+
+    x = [the joint's own token (body token, jaw token, or its hand's token), the camera token,
+         camera_features(camera estimate), the joint's published confidence, one-hot joint id]
+    y = log max(geodesic error of the view's joint rotation against the truth, 1 mrad)
+
+on part of the samples and scores it on the others (split by sample, so no view's cues are seen in
+both). The model is a random-feature network (512 fixed ReLU features of the standardised inputs
+plus the inputs themselves, ridge-regressed; closed form, deterministic, well under a second).
+
+R^2 is measured *beyond the joint identity*: against per-joint mean log errors, since which joint
+it is (hands err more than the spine) is no leak. oracle_r2 is the same score for the simulator's
+own per-joint log sigma as the only input: what knowing the noise level exactly would give.
+
+Ceiling (LEAKAGE_CEILING = 0.45). Even a model that knew sigma exactly could not reach R^2 = 1: the
+log of the norm of one 3-D Gaussian draw has variance psi'(3/2)/4 = 0.23 whatever sigma is, and the
+honest simulator adds a hidden per-view and per-joint difficulty (log-normal, no cue sees it) and
+structured failures whose size depends on the pose, not on any cue. What cues legitimately predict
+is the part of the error caused by what the image shows: size in pixels, noisy occlusion, blur,
+truncation, facing. On sim-noise-2 the probe measures R^2 = 0.27-0.30 and the oracle 0.52; an
+encoder whose features predicted its own error better than that would be better calibrated than
+published single-view uncertainty estimates (errors and predicted uncertainty typically correlate
+0.3-0.6, i.e. R^2 0.1-0.35). The ceiling leaves room for the cues' legitimate share and a
+sampling margin; the simulator of before (blur drawn from the gross flag, true occlusion +-0.15,
+true out-of-image flags) scores 0.56 on this probe and fails it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, Tuple
+
+import torch
+
+from muc_ros.fusion.jrn import CAMERA_TOKEN, FIRST_BODY_TOKEN, JAW_TOKEN, NUM_BODY, NUM_HAND, camera_features
+from muc_ros.geometry.rotations import geodesic_angle
+
+LEAKAGE_CEILING = 0.45
+NUM_FEATURES = 512
+MAX_SAMPLES = 400  # R^2 to about +-0.02; more only costs time
+RIDGE = 1.0
+_MIN_ERROR = 1e-3  # rad: log errors below 1 mrad are not distinguished
+
+
+@dataclass
+class ProbeResult:
+    """r2: held-out R^2 of the probe beyond the joint identity; oracle_r2: the same for the true log
+    sigma (None without the simulator's noise levels); rows: (view, joint) pairs scored."""
+
+    r2: float
+    oracle_r2: float | None
+    rows: int
+
+
+def probe_rows(data: Dict[str, torch.Tensor]) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The probe's table from fusion.data tensors: (x (N, F), y (N,), joint (N,) long, sample (N,) long),
+    one row per valid view and fused joint."""
+    task, hand, mask = data["task_tokens"].float(), data["hand_tokens"].float(), data["mask"]
+    b, v = mask.shape
+    width = max(task.shape[-1], hand.shape[-1])
+
+    def pad(t: torch.Tensor) -> torch.Tensor:
+        return torch.nn.functional.pad(t, (0, width - t.shape[-1]))
+
+    body_index = list(range(FIRST_BODY_TOKEN, FIRST_BODY_TOKEN + NUM_BODY))
+    hand_index = [j // NUM_HAND for j in range(2 * NUM_HAND)] if hand.shape[2] == 2 else list(range(2 * NUM_HAND))
+    own = torch.cat([pad(task[:, :, body_index]), pad(hand[:, :, hand_index]), pad(task[:, :, [JAW_TOKEN]])], 2)
+    k = own.shape[2]  # 52, FusedBody order
+    view = torch.cat([task[:, :, CAMERA_TOKEN], camera_features(data["camera"].float())], -1)
+    conf = data["confidence"].float()[..., None] if "confidence" in data else torch.ones(b, v, k, 1)
+    joint = torch.arange(k).expand(b, v, k)
+    x = torch.cat([own, view[:, :, None].expand(-1, -1, k, -1), conf, torch.nn.functional.one_hot(joint, k).float()], -1)
+    error = geodesic_angle(data["pose"].double(), data["gt_pose"].double()[:, None].expand_as(data["pose"]))
+    y = torch.log(error.clamp_min(_MIN_ERROR)).float()
+    sample = torch.arange(b)[:, None, None].expand(b, v, k)
+    keep = mask[..., None].expand(b, v, k)
+    return x[keep], y[keep], joint[keep], sample[keep]
+
+
+def _r2_beyond_joint(pred: torch.Tensor, y: torch.Tensor, joint_mean: torch.Tensor) -> float:
+    return float(1.0 - ((y - pred) ** 2).sum() / ((y - joint_mean) ** 2).sum().clamp_min(1e-12))
+
+
+def _ridge(x_train: torch.Tensor, y_train: torch.Tensor, x_test: torch.Tensor, seed: int) -> torch.Tensor:
+    """Random-feature ridge regression: predictions for x_test (float64 solve)."""
+    mu, sd = x_train.mean(0), x_train.std(0).clamp_min(1e-6)
+    g = torch.Generator().manual_seed(seed)
+    w = torch.randn(x_train.shape[1], NUM_FEATURES, generator=g) / x_train.shape[1] ** 0.5
+    bias = torch.randn(NUM_FEATURES, generator=g)
+
+    def features(x: torch.Tensor) -> torch.Tensor:
+        z = (x - mu) / sd
+        return torch.cat([z, torch.relu(z @ w + bias), torch.ones(len(z), 1)], 1).double()
+
+    phi = features(x_train)
+    gram = phi.T @ phi + RIDGE * torch.eye(phi.shape[1], dtype=torch.float64)
+    coef = torch.linalg.solve(gram, phi.T @ y_train.double())
+    return (features(x_test) @ coef).float()
+
+
+def leakage_probe(data: Dict[str, torch.Tensor], train_fraction: float = 0.6, seed: int = 0,
+                  max_samples: int = MAX_SAMPLES) -> ProbeResult:
+    """Fit the probe on the first `train_fraction` of the (first `max_samples`) samples, score it on
+    the rest (module docstring)."""
+    data = {k: v[:max_samples] for k, v in data.items()}
+    x, y, joint, sample = probe_rows(data)
+    n_samples = int(data["mask"].shape[0])
+    cut = int(round(train_fraction * n_samples))
+    if cut < 1 or cut >= n_samples:
+        raise ValueError(f"leakage probe: {n_samples} samples cannot be split {train_fraction:.0%} / rest")
+    train, test = sample < cut, sample >= cut
+    k = int(joint.max()) + 1
+    joint_mean = torch.zeros(k).index_add_(0, joint[train], y[train]) / torch.bincount(joint[train], minlength=k).clamp_min(1)
+    base = joint_mean[joint[test]]
+    pred = _ridge(x[train], y[train] - joint_mean[joint[train]], x[test], seed) + base
+    oracle = None
+    if "sigma_pose" in data:
+        log_sigma = torch.log(data["sigma_pose"].float().clamp_min(_MIN_ERROR))[data["mask"]].reshape(-1)
+        fit = _ridge(log_sigma[train, None], y[train] - joint_mean[joint[train]], log_sigma[test, None], seed)
+        oracle = _r2_beyond_joint(fit + base, y[test], base)
+    return ProbeResult(r2=_r2_beyond_joint(pred, y[test], base), oracle_r2=oracle, rows=int(test.sum()))
