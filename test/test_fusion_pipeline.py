@@ -9,6 +9,7 @@ import torch
 from muc_ros.body import load_body_model
 from muc_ros.fusion.model import DEFAULT_CHECKPOINT, CheckpointError, ModelConfig, MucFusion, save_checkpoint
 from muc_ros.fusion.pipeline import FusionPipeline
+from muc_ros.geometry.rotations import geodesic_angle
 from muc_ros.geometry.types import InvalidInput
 from muc_ros.sim.dataset import generate_samples
 from muc_ros.sim.tokens import token_shapes
@@ -59,7 +60,7 @@ def test_one_view_is_returned_as_it_is(pipe, views):
         assert np.array_equal(getattr(p, name), getattr(v, name)), name
 
 
-@pytest.mark.parametrize("mode", ["average", "jrn", "jrn+srn"])
+@pytest.mark.parametrize("mode", ["average", "median", "jrn", "jrn+srn"])
 def test_nan_views_are_masked_and_reported(body, checkpoint, views, mode):
     pipe = FusionPipeline.create(checkpoint=checkpoint, body_model=body, mode=mode)
     bad = dataclasses.replace(views[0], params=dataclasses.replace(views[0].params, body_pose=np.full(63, np.nan, np.float32)))
@@ -76,7 +77,7 @@ def test_nan_views_are_masked_and_reported(body, checkpoint, views, mode):
         pipe.fuse([], "cam0", 9)
 
 
-@pytest.mark.parametrize("mode", ["average", "jrn", "jrn+srn"])
+@pytest.mark.parametrize("mode", ["average", "median", "jrn", "jrn+srn"])
 def test_fuse_many_gives_each_set_what_fuse_gives_it_alone(body, checkpoint, mode):
     pipe = FusionPipeline.create(checkpoint=checkpoint, body_model=body, mode=mode)
     samples = [s.views for s in generate_samples(body, 3, 4, seed=5)]
@@ -111,6 +112,22 @@ def test_average_mode_is_the_plain_mean(body, views):
     assert np.allclose(out.body.params.betas, np.mean([v.params.betas for v in views[:3]], 0), atol=1e-6)
     assert np.allclose(out.body.params.body_pose, np.mean([v.params.body_pose for v in views[:3]], 0), atol=1e-6)
     assert pipe.expected_token_shapes == {}
+
+
+def test_median_mode_shrugs_off_a_gross_view(body, views):
+    gross = dataclasses.replace(views[3], params=dataclasses.replace(
+        views[3].params, body_pose=(views[3].params.body_pose + 1.5).astype(np.float32)))
+    clean = FusionPipeline.create(mode="median", body_model=body).fuse(views[:3], "cam0", 1).body
+    median = FusionPipeline.create(mode="median", body_model=body).fuse(views[:3] + [gross], "cam0", 1).body
+    average = FusionPipeline.create(mode="average", body_model=body).fuse(views[:3] + [gross], "cam0", 1).body
+
+    def off(body_):
+        return float(geodesic_angle(torch.as_tensor(body_.params.body_pose.reshape(21, 3)),
+                                    torch.as_tensor(clean.params.body_pose.reshape(21, 3))).mean())
+
+    assert off(median) < 0.3 * off(average)
+    assert median.fusion_mode == "median" and median.joint_weights[3].mean() < median.joint_weights[:3].mean()
+    assert FusionPipeline.create(mode="median", body_model=body).expected_token_shapes == {}  # no network needed
 
 
 def test_wrong_token_sizes_are_refused_with_both_sizes(body, checkpoint, views, pipe):

@@ -57,7 +57,7 @@ def flatten(d: dict, prefix: str = "") -> dict:
 
 
 @pytest.mark.parametrize("name, value, words", [
-    ("fusion_mode", "median", ["fusion_mode", "jrn+srn", "average"]),
+    ("fusion_mode", "mean", ["fusion_mode", "jrn+srn", "median", "average"]),
     ("slop", -1.0, ["slop", ">= 0"]),
     ("queue_size", 0, ["queue_size", ">= 1"]),
     ("view_topics", ["a", "a"], ["view_topics", "unique"]),

@@ -72,7 +72,7 @@
                                 #   the shipped fusion checkpoint for its tokens when fusion_checkpoint is ""
     fusion_checkpoint: ""       # fusion network checkpoint ("" = the one shipped for `encoder`)
     body_model_path: ""         # SMPL-X .npz ("" = the embedded default body model)
-    fusion_mode: jrn+srn        # jrn+srn | jrn | average
+    fusion_mode: jrn+srn        # jrn+srn | jrn | median | average
     device: cpu                 # cpu | cuda | cuda:<index>
     # outputs
     mesh_rate: 15.0             # most BodyMesh messages per second (0 = off)

@@ -40,10 +40,10 @@ import torch
 from muc_ros.fusion.jrn import CAMERA_TOKEN, FIRST_BODY_TOKEN, JAW_TOKEN, NUM_BODY, NUM_HAND, camera_features
 from muc_ros.geometry.rotations import geodesic_angle
 
-LEAKAGE_CEILING = 0.45
-NUM_FEATURES = 512
+LEAKAGE_CEILING = 0.30
+NUM_FEATURES = 256
+RIDGES = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)  # per training row, on standardised features
 MAX_SAMPLES = 400  # R^2 to about +-0.02; more only costs time
-RIDGE = 1.0
 _MIN_ERROR = 1e-3  # rad: log errors below 1 mrad are not distinguished
 
 
@@ -86,21 +86,37 @@ def _r2_beyond_joint(pred: torch.Tensor, y: torch.Tensor, joint_mean: torch.Tens
     return float(1.0 - ((y - pred) ** 2).sum() / ((y - joint_mean) ** 2).sum().clamp_min(1e-12))
 
 
-def _ridge(x_train: torch.Tensor, y_train: torch.Tensor, x_test: torch.Tensor, seed: int) -> torch.Tensor:
-    """Random-feature ridge regression: predictions for x_test (float64 solve)."""
+def _features(x: torch.Tensor, mu: torch.Tensor, sd: torch.Tensor, w: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    z = (x - mu) / sd
+    return torch.cat([z, torch.relu(z @ w + bias), torch.ones(len(z), 1)], 1)
+
+
+def _ridge(x_train: torch.Tensor, y_train: torch.Tensor, x_test: torch.Tensor, groups: torch.Tensor,
+           seed: int) -> torch.Tensor:
+    """Random-feature ridge regression: predictions for x_test. The ridge strength is picked from
+    RIDGES on the last third of the training groups (samples), then refitted on all of them."""
     mu, sd = x_train.mean(0), x_train.std(0).clamp_min(1e-6)
     g = torch.Generator().manual_seed(seed)
     w = torch.randn(x_train.shape[1], NUM_FEATURES, generator=g) / x_train.shape[1] ** 0.5
     bias = torch.randn(NUM_FEATURES, generator=g)
+    phi = _features(x_train, mu, sd, w, bias)
 
-    def features(x: torch.Tensor) -> torch.Tensor:
-        z = (x - mu) / sd
-        return torch.cat([z, torch.relu(z @ w + bias), torch.ones(len(z), 1)], 1).double()
+    def solver(rows: torch.Tensor):
+        """coef(ridge) for the training rows `rows`, from one eigendecomposition of the gram matrix."""
+        p, t = phi[rows], y_train[rows]
+        vals, vecs = torch.linalg.eigh((p.T @ p).double())
+        proj = vecs.T @ (p.T @ t).double()
+        return lambda ridge: (vecs @ (proj / (vals + ridge * len(t)))).float()
 
-    phi = features(x_train)
-    gram = phi.T @ phi + RIDGE * torch.eye(phi.shape[1], dtype=torch.float64)
-    coef = torch.linalg.solve(gram, phi.T @ y_train.double())
-    return (features(x_test) @ coef).float()
+    cut = groups.min() + (2 * (groups.max() - groups.min() + 1)) // 3
+    fit, held = groups < cut, groups >= cut
+    best = RIDGES[0]
+    if fit.any() and held.any():
+        coef_of = solver(fit)
+        errors = [float(((phi[held] @ coef_of(r) - y_train[held]) ** 2).mean()) for r in RIDGES]
+        best = RIDGES[min(range(len(RIDGES)), key=errors.__getitem__)]
+    coef = solver(torch.ones(len(phi), dtype=torch.bool))(best)
+    return _features(x_test, mu, sd, w, bias) @ coef
 
 
 def leakage_probe(data: Dict[str, torch.Tensor], train_fraction: float = 0.6, seed: int = 0,
@@ -117,10 +133,11 @@ def leakage_probe(data: Dict[str, torch.Tensor], train_fraction: float = 0.6, se
     k = int(joint.max()) + 1
     joint_mean = torch.zeros(k).index_add_(0, joint[train], y[train]) / torch.bincount(joint[train], minlength=k).clamp_min(1)
     base = joint_mean[joint[test]]
-    pred = _ridge(x[train], y[train] - joint_mean[joint[train]], x[test], seed) + base
+    pred = _ridge(x[train], y[train] - joint_mean[joint[train]], x[test], sample[train], seed) + base
     oracle = None
     if "sigma_pose" in data:
         log_sigma = torch.log(data["sigma_pose"].float().clamp_min(_MIN_ERROR))[data["mask"]].reshape(-1)
-        fit = _ridge(log_sigma[train, None], y[train] - joint_mean[joint[train]], log_sigma[test, None], seed)
+        fit = _ridge(log_sigma[train, None], y[train] - joint_mean[joint[train]], log_sigma[test, None], sample[train],
+                     seed)
         oracle = _r2_beyond_joint(fit + base, y[test], base)
     return ProbeResult(r2=_r2_beyond_joint(pred, y[test], base), oracle_r2=oracle, rows=int(test.sum()))

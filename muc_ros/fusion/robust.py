@@ -28,22 +28,13 @@ from dataclasses import dataclass
 
 import torch
 
-from muc_ros.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix
+from muc_ros.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix, rotation_angle
 
 MEDIAN_ITERATIONS = 20
 MEAN_POWER_STEPS = 8
 # Floor of the chordal distance in Weiszfeld's weights (a view at the estimate would get 1/0);
 # ||R - R'||_F ~ sqrt(2) x angle, so this is ~0.04 degrees.
 _MIN_DISTANCE = 1e-3
-
-
-def rotation_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """(...,) geodesic angle in radians between rotation matrices a and b (..., 3, 3)."""
-    r = a.transpose(-1, -2) @ b
-    cos = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
-    sin = 0.5 * torch.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]],
-                            -1).norm(dim=-1)
-    return torch.atan2(sin, cos)
 
 
 def _check(rotations: torch.Tensor, weights: torch.Tensor) -> None:

@@ -185,6 +185,16 @@ def geodesic_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return 2.0 * torch.acos(dot)
 
 
+def rotation_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(...,) geodesic angle in radians between rotation matrices a and b (..., 3, 3), accurate near 0
+    and near pi (atan2 of the antisymmetric part and the trace)."""
+    r = a.transpose(-1, -2) @ b
+    cos = 0.5 * (r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2] - 1.0)
+    sin = 0.5 * torch.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]],
+                            -1).norm(dim=-1)
+    return torch.atan2(sin, cos)
+
+
 def as_numpy(fn: Callable[[torch.Tensor], torch.Tensor]) -> Callable[[np.ndarray], np.ndarray]:
     """`fn` for numpy arrays: the array (any float or int dtype) is taken as float64, the torch
     function runs on it, a float64 numpy array comes back. Same maths, one implementation."""

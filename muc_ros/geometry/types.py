@@ -161,9 +161,10 @@ class ViewEstimate:
         )
 
 
-#: the values of FusedBody.fusion_mode: JRN pose + SRN betas / expression, JRN pose + averaged
-#: betas / expression, or everything averaged over the views (fusion.pipeline says how)
-FUSION_MODES = ("jrn+srn", "jrn", "average")
+#: the fusion node's fusion_mode choices (FusedBody.fusion_mode): JRN pose + SRN betas / expression,
+#: JRN pose + averaged betas / expression, the per-joint chordal L1 median of the views (robust to a
+#: gross view, no learning), or everything averaged over the views (fusion.pipeline says how)
+FUSION_MODES = ("jrn+srn", "jrn", "median", "average")
 
 
 @dataclass

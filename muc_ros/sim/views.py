@@ -35,10 +35,9 @@ import torch
 from muc_ros import __version__
 from muc_ros.body.skeleton import JOINT_NAMES, PARENTS, kinematic_levels
 from muc_ros.fusion.data import FUSED_JOINTS, fused_pose_of
-from muc_ros.fusion.robust import rotation_angle
 from muc_ros.fusion.symmetry import mirror_pose
 from muc_ros.geometry.cameras import Camera, virtual_camera
-from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from muc_ros.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle, rotation_angle, swing
 from muc_ros.geometry.types import SmplxParams, ViewEstimate
 from muc_ros.sim.noise import LIMBS, NoiseModel, ViewNoise, draw_conditions, draw_view_noise
 from muc_ros.sim.observation import ViewGeometry, observe
@@ -85,13 +84,8 @@ def _global_rotations(truths: List[SmplxParams]) -> torch.Tensor:
 
 def _depth_flip(geom: ViewGeometry, joint: int, child: int) -> torch.Tensor:
     """(3, 3) camera-frame rotation about `joint` taking its bone to `child` to the bone's reflection in depth."""
-    d = geom.joints_camera[child] - geom.joints_camera[joint]
-    d = d / max(float(np.linalg.norm(d)), 1e-9)
-    target = d * np.array([1.0, 1.0, -1.0])
-    axis = np.cross(d, target)
-    s = float(np.linalg.norm(axis))
-    aa = axis / s * np.arctan2(s, float(d @ target)) if s > 1e-9 else np.zeros(3)
-    return axis_angle_to_matrix(_t(aa))
+    bone = _t(geom.joints_camera[child] - geom.joints_camera[joint])
+    return swing(bone, bone * _t([1.0, 1.0, -1.0]))
 
 
 def _draw_errors(noise: ViewNoise, model: NoiseModel, rng: np.random.Generator, num_betas: int,
