@@ -251,7 +251,13 @@ def test_cli_prints_speed_and_metrics(tmp_path, views_bag, capsys):
                  "--quiet"]) == 0
     text = capsys.readouterr().out
     assert "6 fused bodies" in text and "x real time" in text
-    assert "| pa_mpjpe |" in text and "| pa_mpvpe_hands |" in text
+    assert "| PA-MPJPE |" in text and "| PA-MPVPE hands |" in text and "body geodesic" in text
+    rows = {line.split("|")[1].strip(): float(line.split("|")[2]) for line in text.splitlines()
+            if line.startswith("| ") and line[2:3].isalpha() and line.split("|")[2].strip()[:1].isdigit()}
+    # the baselines fuse the same views: the average baseline is the fused "average" body itself
+    assert set(rows) == {"fused (average)", "average", "chordal_mean", "median", "confidence", "confidence_median"}
+    assert abs(rows["fused (average)"] - rows["average"]) < 1e-6 * max(1.0, rows["average"]) + 0.05
+    assert "strongest baseline" in text
     assert main(["replay", str(tmp_path / "none.mcap"), "--out", str(tmp_path / "p.mcap"), "--quiet"]) == 1
     assert "none.mcap: no such file or directory; no output written" in capsys.readouterr().err
 

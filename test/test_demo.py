@@ -26,9 +26,12 @@ def test_demo_writes_every_file_and_fusion_beats_a_single_view(tmp_path, capsys)
     assert sheet.shape[0] > 400 and sheet.std() > 10, "contact sheet is blank"
     table = (out / "demo_metrics.md").read_text()
     rows = {line.split("|")[1].strip(): [float(c) for c in line.split("|")[2:-1]]
-            for line in table.splitlines() if line.startswith("| ") and line[2].isalpha()}
+            for line in table.splitlines() if line.startswith("| ") and line.split("|")[2].strip()[:1].isdigit()}
     single, fused = rows["single view (mean over cameras)"], rows["fused, 3 cameras"]
     assert fused[0] < single[0], f"fused PA-MPJPE {fused[0]} not below the mean single view's {single[0]}"
+    for baseline in ("average", "chordal_mean", "median", "confidence", "confidence_median"):
+        assert len(rows[f"{baseline}, 2 cameras"]) == len(rows[f"{baseline}, 3 cameras"]) == 6  # geodesic too
+    assert "fused, 3 cameras: PA-MPJPE" in table and "strongest baseline" in table
 
 
 def test_check_lists_models_and_exits_zero():

@@ -3,15 +3,16 @@
 1. `muc-ros sim`: a person moving in front of 4 random uncalibrated cameras -> recording/ (MCAP).
 2. `muc-ros replay`: the fusion node's own core over it (same synchroniser, JRN + SRN with the
    shipped checkpoint) -> fused.mcap, with FusedBody, mesh and markers.
-3. The error table against the recording's ground truth: each single view, then fused over the
-   first 1, 2, 3 and 4 cameras (demo_metrics.md), and a contact sheet PNG (contact_sheet.png).
+3. The error table against the recording's ground truth: each single view, then fused over every
+   subset of 2, 3 and 4 cameras beside the baselines without learning on the same subsets (axis-angle
+   average, chordal mean, chordal L1 median, encoder confidence weights; demo_metrics.md), and a
+   contact sheet PNG (contact_sheet.png).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from collections import defaultdict
 from pathlib import Path
 from typing import Dict, List
 
@@ -20,63 +21,66 @@ from muc_ros.bag.io import BagReader
 from muc_ros.cli.options import add_threads_option, set_threads
 from muc_ros.geometry.types import FUSION_MODES
 
-METRIC_NAMES = {"pa_mpjpe": "PA-MPJPE", "mpjpe": "MPJPE", "pa_mpvpe": "PA-MPVPE",
-                "pa_mpvpe_hands": "PA-MPVPE hands", "pa_mpvpe_face": "PA-MPVPE face"}
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
 
 
-def _read_recording(path: Path):
-    """(views by stamp: {stamp: {camera: ViewEstimate}}, ground truth by stamp, camera ids in order)."""
-    views: Dict[int, Dict[str, object]] = defaultdict(dict)
-    truth = {}
-    with BagReader(path) as reader:
-        view_topics = sorted(t.name for t in reader.topics if t.msgtype == VIEW_TYPE)
-        for message in reader.messages(view_topics + ["/ground_truth"]):
-            msg = reader.deserialize(message)
-            if message.msgtype == VIEW_TYPE:
-                view = C.view_from_msg(msg)
-                views[view.stamp_ns][view.camera_id] = view
-            else:
-                gt = C.ground_truth_from_msg(msg)
-                truth[gt.stamp_ns] = gt
-    cameras = sorted({cam for by_cam in views.values() for cam in by_cam})
-    return views, truth, cameras
-
-
 def metrics_by_cameras(recording: Path, pipeline, body_model) -> Dict[str, Dict[str, float]]:
-    """Mean errors (mm) of the single views and of the fusion of k = 2..N cameras.
+    """Mean errors (mm; body geodesic in degrees) of the single views and, for k = 2..N cameras, of
+    the fusion and of every baseline without learning (fusion.baselines) on the same sets.
 
     For k cameras every one of the C(N, k) camera subsets is fused (its first camera is the
     reference) and scored in the reference camera's frame; single views in their own frame.
+    Rows: "single view (mean over cameras)", "best single camera (<id>)", "fused, <k> cameras",
+    "<baseline>, <k> cameras".
     """
     from itertools import combinations
 
-    from muc_ros.eval.body_metrics import params_errors
+    from muc_ros.eval.body_metrics import BATCH, params_errors, read_views_and_truth, stamp_groups
+    from muc_ros.fusion.baselines import BASELINES
+    from muc_ros.fusion.pipeline import FusionPipeline
 
-    views, truth, cameras = _read_recording(recording)
-    stamps = [s for s in sorted(views) if s in truth and len(views[s]) == len(cameras)]
-    single = params_errors([views[s][c].params for s in stamps for c in cameras],
+    views, truth = read_views_and_truth(recording)
+    by_stamp = stamp_groups(views)
+    cameras = sorted({camera for camera, _ in views})
+    stamps = [s for s in sorted(by_stamp) if s in truth and len(by_stamp[s]) == len(cameras)]
+    single = params_errors([by_stamp[s][c].params for s in stamps for c in cameras],
                            [truth[s].for_camera(c) for s in stamps for c in cameras], body_model)
     per_cam = {k: v.reshape(len(stamps), len(cameras)) for k, v in single.items()}
     best = int(per_cam["pa_mpjpe"].mean(0).argmin())
     rows = {"single view (mean over cameras)": {k: float(v.mean()) for k, v in per_cam.items()},
             f"best single camera ({cameras[best]})": {k: float(v[:, best].mean()) for k, v in per_cam.items()}}
+    methods = [("fused", pipeline)] + [(name, FusionPipeline(None, body_model, mode=name)) for name in BASELINES]
     for k in range(2, len(cameras) + 1):
-        fused, true = [], []
-        for subset in combinations(cameras, k):
-            fused += [pipeline.fuse([views[s][c] for c in subset], subset[0], s).body.params for s in stamps]
-            true += [truth[s].for_camera(subset[0]) for s in stamps]
-        errors = params_errors(fused, true, body_model)
-        rows[f"fused, {k} cameras"] = {name: float(v.mean()) for name, v in errors.items()}
+        sets = [([by_stamp[s][c] for c in subset], subset[0], s) for subset in combinations(cameras, k) for s in stamps]
+        true = [truth[s].for_camera(ref) for _, ref, s in sets]
+        for name, pipe in methods:
+            fused = [o.body.params for i in range(0, len(sets), BATCH) for o in pipe.fuse_many(sets[i:i + BATCH])]
+            rows[f"{name}, {k} cameras"] = {m: float(v.mean()) for m, v in params_errors(fused, true, body_model).items()}
     return rows
 
 
-def metrics_markdown(rows: Dict[str, Dict[str, float]], frames: int) -> List[str]:
-    lines = [f"Errors against the recording's ground truth, mean over {frames} frames (mm):", "",
-             "| | " + " | ".join(METRIC_NAMES.values()) + " |", "|---" * (len(METRIC_NAMES) + 1) + "|"]
-    for name, values in rows.items():
-        lines.append(f"| {name} | " + " | ".join(f"{values[m]:.1f}" for m in METRIC_NAMES) + " |")
+def metrics_markdown(rows: Dict[str, Dict[str, float]], frames: int, mode: str, cameras: int) -> List[str]:
+    """The demo's error table, and the fused body at `cameras` against the strongest baseline there."""
+    from muc_ros.eval.body_metrics import gain_line, means_table
+    from muc_ros.fusion.baselines import BASELINES
+
+    lines = [f"Errors against the recording's ground truth, mean over {frames} frames (mm; body geodesic in "
+             f"degrees); fused = {mode}, baselines without learning on the same camera subsets:", "",
+             *means_table(rows)]
+    if cameras > 1:
+        lines += ["", gain_line(rows, f"fused, {cameras} cameras", [f"{b}, {cameras} cameras" for b in BASELINES])]
     return lines
+
+
+def sheet_rows(rows: Dict[str, Dict[str, float]], cameras: int) -> Dict[str, Dict[str, float]]:
+    """The rows the contact sheet's bar chart shows: single views, the fusion by k, and the
+    strongest baseline at `cameras`."""
+    from muc_ros.eval.body_metrics import strongest
+    from muc_ros.fusion.baselines import BASELINES
+
+    keep = {name: v for name, v in rows.items() if not name.endswith("cameras") or name.startswith("fused")}
+    best = strongest(rows, [f"{b}, {cameras} cameras" for b in BASELINES])
+    return {**keep, **({best: rows[best]} if best else {})}
 
 
 def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
@@ -152,10 +156,10 @@ def run_demo(args: argparse.Namespace) -> int:
     print("[3/3] scoring against the ground truth and drawing the contact sheet")
     body_model = pipeline.body_model
     rows = metrics_by_cameras(recording, pipeline, body_model)
-    table = metrics_markdown(rows, frames)
+    table = metrics_markdown(rows, frames, args.mode, args.cameras)
     (out / "demo_metrics.md").write_text("\n".join(table) + "\n", encoding="utf-8")
     print("\n".join(table))
-    sheet = contact_sheet(recording, fused_bag, out / "contact_sheet.png", body_model, rows)
+    sheet = contact_sheet(recording, fused_bag, out / "contact_sheet.png", body_model, sheet_rows(rows, args.cameras))
 
     print(f"\ndone in {time.perf_counter() - started:.0f} s. Files in {out}/:")
     print(f"  {recording.name}/          the synthetic recording (images, camera info, view estimates, ground truth)")

@@ -64,9 +64,10 @@ def run_replay(args: argparse.Namespace) -> int:
         return 1
     print("\n".join(summary_lines(result)))
     if result.ground_truth:
-        from muc_ros.eval.body_metrics import metric_table
+        from muc_ros.eval.body_metrics import metric_table, read_views_and_truth
 
-        print("\n".join(metric_table(result.bodies, result.ground_truth, result.body_model)))
+        views, _ = read_views_and_truth(result.output)  # the views the output bag holds: what was fused
+        print("\n".join(metric_table(result.bodies, result.ground_truth, result.body_model, views)))
     return 0
 
 
@@ -77,7 +78,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     "ViewEstimate topics are fused directly; images go through an encoder first (--inputs). "
                     "The output bag holds the inputs used plus /fused_body (muc_msgs/FusedBody), /mesh "
                     "(muc_msgs/BodyMesh) and /markers (visualization_msgs/MarkerArray). With /ground_truth in the "
-                    "bag, the error of the fused bodies is printed.",
+                    "bag, the error of the fused bodies is printed beside the baselines without learning (average, "
+                    "chordal mean, chordal L1 median, encoder confidence weights) fusing the same views.",
         epilog="example: muc-ros replay sim_bag --out fused.mcap -p fusion_mode:=average")
     p.add_argument("bag", help="input: rosbag2 directory or .mcap file")
     p.add_argument("--out", required=True, help="output: a rosbag2 directory, or a single file ending in .mcap")

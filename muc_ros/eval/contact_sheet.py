@@ -61,7 +61,7 @@ def _plot_errors(ax, errors: Dict[str, Dict[str, float]]) -> None:
     ax.bar(x - 0.2, [errors[n]["pa_mpjpe"] for n in names], 0.4, label="PA-MPJPE")
     ax.bar(x + 0.2, [errors[n]["pa_mpvpe"] for n in names], 0.4, label="PA-MPVPE")
     short = [n.replace("single view (mean over cameras)", "single view\n(mean)").replace("best single camera ", "best single\n")
-             .replace("fused, ", "fused\n") for n in names]
+             .replace(", ", "\n").replace("_", "\n").replace(" cameras", " cams") for n in names]
     ax.set_xticks(x, short, fontsize=6)
     ax.set_ylabel("mm", fontsize=8)
     ax.tick_params(axis="y", labelsize=7)
