@@ -86,6 +86,6 @@ def test_info_errors_name_the_file(tmp_path, capsys):
     (tmp_path / "cut.mcap").write_bytes(b"\x89MCAP0\r\n\x01\x02")
     assert main(["bag", "info", str(tmp_path / "cut.mcap")]) == 1
     err = capsys.readouterr().err
-    assert "cut.mcap: cannot open bag" in err and "truncated" in err
+    assert "cut.mcap: damaged at byte 0" in err and "truncated" in err
     assert main(["bag", "info", str(tmp_path / "nothing")]) == 1
     assert "nothing: no such file or directory" in capsys.readouterr().err

@@ -306,7 +306,7 @@ def test_corrupt_chunk_is_reported_not_silently_short(tmp_path, sample_bytes):
 def test_empty_or_foreign_file(tmp_path, content, expected):
     path = tmp_path / "x.mcap"
     path.write_bytes(content)
-    with pytest.raises(BagError, match=f"{path}: cannot open bag.*{expected}"):
+    with pytest.raises(BagError, match=f"{path}: .*{expected}"):
         _read_all(path)
 
 

@@ -32,10 +32,14 @@ def _stamp(ns: int) -> str:
     return f"{when}.{nsec // 1_000_000:03d} UTC ({sec}.{nsec:09d})"
 
 
-def describe_bag(path: os.PathLike | str) -> List[str]:
-    """Lines describing the bag at `path` (raises BagError when it cannot be read)."""
+def describe_bag(path: os.PathLike | str, verify: bool = False) -> List[str]:
+    """Lines describing the bag at `path` (raises BagError when it cannot be read).
+
+    verify: check every byte first (muc_ros.bag.verify; BagError naming the file and byte offset of
+    any damage); without it only the summary is read, and the lines say so.
+    """
     path = Path(path)
-    with BagReader(path) as reader:
+    with BagReader(path, verify=verify) as reader:
         topics = reader.topics
         lines = [
             f"Files:             {path}",
@@ -46,6 +50,8 @@ def describe_bag(path: os.PathLike | str) -> List[str]:
             f"End:               {_stamp(reader.end_ns) if reader.message_count else '-'}",
             f"Messages:          {reader.message_count}",
             f"Topics:            {len(topics)}",
+            "Verified:          " + (reader.verified.summary_line() if reader.verified is not None else
+                                     "summary only: magic, footer and summary CRC (--verify reads every chunk)"),
         ]
         width = max((len(t.name) for t in topics), default=0)
         type_width = max((len(t.msgtype) for t in topics), default=0)

@@ -21,11 +21,11 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader
-from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
 from muc_ros import __version__
+from muc_ros.bag.outputs import check_output, check_replaceable
 from muc_ros.bag.typestore import UnknownMessageType, ensure_type, message_definition, muc_typestore
 from muc_ros.bag.zstd_level import ROSBAG2_ZSTD_LEVEL, compression_level
 
@@ -75,22 +75,40 @@ class BagMessage:
 
 
 class BagReader:
-    """Read a rosbag2 directory, a .mcap or a .db3 file. Use as a context manager."""
+    """Read a rosbag2 directory, a .mcap or a .db3 file. Use as a context manager.
 
-    def __init__(self, path: os.PathLike | str):
+    verify: check every byte of the bag on opening (muc_ros.bag.verify: CRCs, sizes, indexes and
+    statistics against the data; about the cost of reading the bag once), so damage is reported with
+    its byte offset before anything is done with the messages; `verified` holds the result. Without
+    it, only each MCAP file's magic, footer and summary (CRC included) are checked.
+    """
+
+    def __init__(self, path: os.PathLike | str, verify: bool = False):
         self.path = Path(path)
         if not self.path.exists():
             raise BagError(f"{self.path}: no such file or directory")
+        if self.path.is_dir() and not (self.path / "metadata.yaml").is_file():
+            content = "it is empty" if not any(self.path.iterdir()) else "it holds no metadata.yaml"
+            raise BagError(f"{self.path}: not a rosbag2 bag: a directory, and {content} "
+                           f"(a bag is a directory with metadata.yaml, or a single .mcap or .db3 file)")
         try:
             self._reader = Reader(self.path)
-        except ReaderError as exc:
-            raise BagError(f"{self.path}: not a rosbag2 bag ({exc})") from None
+        except Exception as exc:  # noqa: BLE001 -- rosbags' parser meets untrusted files: any failure is the file's
+            raise BagError(f"{self.path}: not a rosbag2 bag ({_describe(exc)})") from None
+        self._verify = verify
+        self.verified = None  # muc_ros.bag.verify.BagCheck once verified
         self._open = False
 
     def __enter__(self) -> "BagReader":
+        from muc_ros.bag.verify import verify_bag, verify_summary
+
+        if self._verify:
+            self.verified = verify_bag(self.path)
+        else:
+            verify_summary(self.path)
         try:
             self._reader.open()
-        except (ReaderError, OSError, ValueError, KeyError, IndexError) as exc:
+        except Exception as exc:  # noqa: BLE001 -- as above
             raise BagError(f"{self.path}: cannot open bag: {_describe(exc)}{_mcap_damage(self.path)}") from None
         self._open = True
         return self
@@ -197,17 +215,25 @@ class BagWriter:
 
     The file is what rosbag2's MCAP storage writes: profile 'ros2', schemas `ros2msg` with the full
     concatenated definition (nested types included), channels with `offered_qos_profiles` and
-    `topic_type_hash` (RIHS01) metadata, zstd chunks at level 1 (as rosbag2 writes them) with CRCs
-    (so damage is detected on reading), and a 'rosbag2' metadata record. Use as a context manager:
-    a clean exit renames the temporary output into place, an exception removes it.
+    `topic_type_hash` (RIHS01) metadata, zstd chunks at level 1 (as rosbag2 writes them), CRCs of
+    every chunk, of the data section and of the summary (so any damage is detected: bag.verify),
+    and a 'rosbag2' metadata record. Use as a context manager: a clean exit renames the temporary
+    output into place, an exception removes it.
+
+    inputs: the files and bags the output is made from; an output that is, contains or lies in one
+    of them is refused (muc_ros.bag.outputs.check_output), and overwrite replaces only a bag.
+    chunk_size: bytes of messages per chunk before it is compressed (rosbag2's default, 1 MiB).
     """
 
     def __init__(self, path: os.PathLike | str, store: Optional[Typestore] = None, overwrite: bool = False,
-                 compress: bool = True):
+                 compress: bool = True, inputs: Sequence[os.PathLike | str] = (), chunk_size: int = 1024 * 1024):
         self.path = Path(path)
         self.store = store or muc_typestore()
         self.single_file = self.path.suffix == ".mcap"
-        if self.path.exists() and not overwrite:
+        check_output(self.path, inputs, option="output")  # OutputOverlapError: a bad argument, not a bad bag
+        if overwrite:
+            check_replaceable(self.path, option="output")
+        if os.path.lexists(self.path) and not overwrite:
             raise BagError(f"{self.path}: exists already (remove it or choose another output)")
         if not self.path.parent.is_dir():
             raise BagError(f"{self.path}: parent directory {self.path.parent} does not exist")
@@ -215,6 +241,7 @@ class BagWriter:
         self._bag_name = self.path.stem if self.single_file else self.path.name
         self._overwrite = overwrite
         self._compression = CompressionType.ZSTD if compress else CompressionType.NONE
+        self._chunk_size = int(chunk_size)
         self._stream = None
         self._mcap: Optional[McapWriter] = None
         self._schemas: Dict[str, int] = {}
@@ -231,7 +258,8 @@ class BagWriter:
         shutil.rmtree(self._tmp_root, ignore_errors=True)
         self._tmp_root.mkdir()
         self._stream = open(self._tmp_root / f"{self._bag_name}.mcap", "wb")
-        self._mcap = McapWriter(self._stream, compression=self._compression, enable_crcs=True)
+        self._mcap = McapWriter(self._stream, chunk_size=self._chunk_size, compression=self._compression,
+                                enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile="ros2", library=f"muc_ros {__version__}")
         return self
 

@@ -10,13 +10,14 @@ import argparse
 import sys
 
 from muc_ros.bag.io import BagError
+from muc_ros.bag.outputs import OutputOverlapError
 
 
 def run_info(args: argparse.Namespace) -> int:
     from muc_ros.bag.info import describe_bag
 
     try:
-        lines = describe_bag(args.bag)
+        lines = describe_bag(args.bag, verify=args.verify)
     except BagError as exc:
         print(f"muc-ros bag info: {exc}", file=sys.stderr)
         return 1
@@ -47,6 +48,9 @@ def run_record(args: argparse.Namespace) -> int:
                             max_messages=args.max_messages, overwrite=args.force, quiet=args.quiet)
     try:
         return record(args.output, options)
+    except OutputOverlapError as exc:
+        print(f"muc-ros bag record: {exc}", file=sys.stderr)
+        return 2
     except (BagError, ValueError) as exc:
         print(f"muc-ros bag record: {exc}", file=sys.stderr)
         return 1
@@ -82,6 +86,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                       "count, rate and recorded QoS. Reads rosbag2 directories (MCAP or sqlite3) and "
                                       "single .mcap files, including bags written by rosbags or ros2 bag.")
     info.add_argument("bag", help="rosbag2 directory or .mcap file")
+    info.add_argument("--verify", action="store_true",
+                      help="read every byte: check the summary, data-section and chunk CRCs, chunk sizes, message "
+                           "indexes and statistics against the data (exit 1 naming the file and the byte offset of "
+                           "any damage); replay and play always do this")
     info.set_defaults(func=run_info)
 
     play = bag.add_parser("play", help="publish a bag's messages into the ROS graph with the recorded timing",
@@ -112,6 +120,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     rec.add_argument("-o", "--output", required=True, help="output: a rosbag2 directory, or a single .mcap file")
     rec.add_argument("--duration", type=_positive, metavar="SECONDS", help="stop after this many seconds")
     rec.add_argument("--max-messages", type=int, metavar="N", help="stop after N messages in all")
-    rec.add_argument("--force", action="store_true", help="replace the output if it exists")
+    rec.add_argument("--force", action="store_true",
+                     help="replace the output if it is a bag already (never a directory holding other files)")
     rec.add_argument("--quiet", action="store_true", help="no progress messages")
     rec.set_defaults(func=run_record)

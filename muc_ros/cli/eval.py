@@ -45,13 +45,18 @@ def _test_data(args: argparse.Namespace, body, model):
 
 
 def run_eval(args: argparse.Namespace) -> int:
-
+    from muc_ros.bag.outputs import OutputOverlapError, check_output
     from muc_ros.body import load_body_model
     from muc_ros.eval.benchmark import check_targets, evaluate
     from muc_ros.eval.leakage import LEAKAGE_CEILING, leakage_probe
     from muc_ros.eval.report import markdown_tables, write_report
     from muc_ros.fusion.model import load_model
 
+    try:
+        check_output(args.out, [args.checkpoint, args.body_model, *(args.bags or [])])
+    except OutputOverlapError as exc:
+        print(f"muc-ros eval: {exc}", file=sys.stderr)
+        return 2
     set_threads(args)
     try:
         body = load_body_model(path=args.body_model)

@@ -7,6 +7,7 @@ import sys
 from typing import Any, Dict, List
 
 from muc_ros.bag.io import BagError
+from muc_ros.bag.outputs import OutputOverlapError
 from muc_ros.cli.options import add_threads_option, positive_int, set_threads
 
 
@@ -59,6 +60,9 @@ def run_replay(args: argparse.Namespace) -> int:
             result = replay_bag(args.bag, args.out, params=params, inputs=args.inputs, encoder=args.encoder,
                                 encoder_seed=args.encoder_seed, overwrite=args.force, progress=progress,
                                 workers=args.workers or REPLAY_WORKERS)
+    except OutputOverlapError as exc:
+        print(f"muc-ros replay: {exc}", file=sys.stderr)
+        return 2
     except (BagError, ParameterError, ValueError) as exc:
         print(f"muc-ros replay: {exc}; no output written", file=sys.stderr)
         return 1
@@ -97,6 +101,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=positive_int, metavar="N",
                    help="batches of sets fused at once, each on a thread of its own with --threads torch threads "
                         "(default: one per core, at most 2; on 2 cores 1.6x the speed of one)")
-    p.add_argument("--force", action="store_true", help="replace the output if it exists")
+    p.add_argument("--force", action="store_true",
+                   help="replace the output if it is a bag already (never the input, nor a directory holding other files)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_replay)

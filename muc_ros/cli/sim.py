@@ -7,6 +7,7 @@ import sys
 from typing import Tuple
 
 from muc_ros.bag.io import BagError
+from muc_ros.bag.outputs import OutputOverlapError
 
 
 def image_size(text: str) -> Tuple[int, int]:
@@ -31,6 +32,9 @@ def run_sim(args: argparse.Namespace) -> int:
             summary = write_sim_bag(args.out, num_cameras=args.cameras, seconds=args.seconds, fps=args.fps,
                                     seed=args.seed, image_size=args.image_size, images=not args.no_images,
                                     overwrite=args.force, progress=bar.update)
+    except OutputOverlapError as exc:
+        print(f"muc-ros sim: {exc}", file=sys.stderr)
+        return 2
     except (BagError, ValueError) as exc:
         print(f"muc-ros sim: {exc}; no bag written", file=sys.stderr)
         return 1
@@ -57,6 +61,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="largest published image; cameras are binned by an integer factor to fit (default 320x240)")
     p.add_argument("--no-images", action="store_true", help="leave out images and camera info (view estimates only)")
     p.add_argument("--out", required=True, help="output: a rosbag2 directory, or a single file ending in .mcap")
-    p.add_argument("--force", action="store_true", help="replace the output if it exists")
+    p.add_argument("--force", action="store_true",
+                   help="replace the output if it is a bag already (never a directory holding other files)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_sim)

@@ -19,6 +19,7 @@ carry their config and the muc_ros version; <output>/fusion.pt is the final one,
 
 
 def run_train(args: argparse.Namespace) -> int:
+    from muc_ros.bag.outputs import OutputOverlapError, check_output
     from muc_ros.train.config import load_train_config
     from muc_ros.train.loop import Trainer
 
@@ -31,6 +32,12 @@ def run_train(args: argparse.Namespace) -> int:
         config.output = args.output
     if args.threads:
         config.threads = args.threads
+    inputs = [args.config, config.body_model_path, *config.data.train_bags, *config.data.val_bags]
+    try:
+        check_output(config.output, inputs, option="output folder")
+    except OutputOverlapError as exc:
+        print(f"muc-ros train: {exc}", file=sys.stderr)
+        return 2
     try:
         path = Trainer(config, progress=not args.quiet).run(resume=args.resume)
     except ValueError as exc:  # bad data, token sizes, bags, a missing last.pt for --resume

@@ -237,7 +237,8 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
     """
     in_path, out_path = Path(in_path), Path(out_path)
     params = dict(params or {})
-    with BagReader(in_path) as reader:
+    output = BagWriter(out_path, overwrite=overwrite, inputs=[in_path])  # refuses to replace the input, first
+    with BagReader(in_path, verify=True) as reader:
         topics = reader.topics
         if reader.message_count == 0:
             raise BagError(f"{in_path}: the bag holds no messages")
@@ -267,7 +268,7 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
             infos.setdefault(_namespace(message.topic), reader.deserialize(message))
         started = time.perf_counter()
         copied = (settings.view_topics if inputs == "views" else input_topics) + info_topics + gt_topics
-        with BagWriter(out_path, overwrite=overwrite) as writer:
+        with output as writer:
             for name in copied:
                 writer.add_topic(name, by_name[name].msgtype, qos=by_name[name].qos or (DEFAULT_QOS,))
             if inputs == "images":

@@ -51,7 +51,7 @@ def play(bag_path: str, options: PlayOptions) -> int:
     from rclpy.signals import SignalHandlerOptions
     from tqdm import tqdm
 
-    with BagReader(bag_path) as reader:
+    with BagReader(bag_path, verify=True) as reader:
         selected = _selected(reader, options.topics)
         classes = {t.name: message_class(t.msgtype) for t in selected}
         start_ns = reader.start_ns + int(options.start_offset_s * NS_PER_S)

@@ -65,6 +65,7 @@ def write_sim_bag(out: Path | str, num_cameras: int = 4, seconds: float = 5.0, f
     if num_cameras < 1 or seconds <= 0 or fps <= 0 or min(image_size) < 8:
         raise ValueError(f"sim: need cameras >= 1, seconds > 0, fps > 0, image size >= 8x8; got cameras={num_cameras}, "
                          f"seconds={seconds}, fps={fps}, image size={image_size[0]}x{image_size[1]}")
+    output = BagWriter(out, overwrite=overwrite)  # checks the output before the work starts
     body_model = body_model or load_body_model()
     sequence = make_sequence(body_model, num_cameras, seconds, fps, seed, start_ns=START_NS)
     cameras = sequence.cameras
@@ -74,7 +75,7 @@ def write_sim_bag(out: Path | str, num_cameras: int = 4, seconds: float = 5.0, f
     colours = face_colours(faces, body_model.vertex_region.cpu().numpy())
     binning = {c.camera_id: binning_for(c.width, c.height, image_size) for c in cameras}
     sizes = {c.camera_id: (c.width // binning[c.camera_id], c.height // binning[c.camera_id]) for c in cameras}
-    with BagWriter(out, overwrite=overwrite) as writer:
+    with output as writer:
         for c in cameras:
             if images:
                 writer.add_topic(f"/{c.camera_id}/image", "sensor_msgs/msg/Image", qos=[SENSOR_QOS])

@@ -23,7 +23,7 @@ def pairs_from_bag(path: str) -> Iterator[Tuple[List[ViewEstimate], BodyGroundTr
 
     views: Dict[int, List[ViewEstimate]] = defaultdict(list)
     truths: Dict[int, BodyGroundTruth] = {}
-    with BagReader(path) as reader:
+    with BagReader(path, verify=True) as reader:
         types = {t.name: t.msgtype for t in reader.topics}
         view_topics = [n for n, t in types.items() if t == VIEW_TYPE]
         truth_topics = [n for n, t in types.items() if t == TRUTH_TYPE]
