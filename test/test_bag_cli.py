@@ -69,7 +69,8 @@ def test_play_refuses_unknown_topics_and_uninstalled_types(tmp_path, capsys):
     assert main(["bag", "play", str(tmp_path / "c.mcap"), "--topics", "/nope", "--quiet"]) == 1
     assert "no topic /nope in the bag (has /thing)" in capsys.readouterr().err
     assert main(["bag", "play", str(tmp_path / "c.mcap"), "--quiet"]) == 1
-    assert "other_pkg/msg/Thing is not installed for rclpy" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'c.mcap'}: topic /thing: message type other_pkg/msg/Thing is not installed for rclpy" in err
     assert main(["bag", "play", str(tmp_path / "missing.mcap")]) == 1
     assert "missing.mcap: no such file or directory" in capsys.readouterr().err
 

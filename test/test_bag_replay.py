@@ -286,3 +286,14 @@ def test_offline_replay_does_not_load_rclpy():
     code = "import sys, muc_ros.core.replay, muc_ros.sim.sim_bag, muc_ros.bag.info; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def test_a_bag_whose_views_all_fail_to_decode_is_an_error(tmp_path, views_bag, pipeline, capsys):
+    """Every ViewEstimate cut short: an error naming the bag and the drops, not '0 fused bodies'."""
+    cut = tmp_path / "cut.mcap"
+    _copy(views_bag, cut, edit=lambda m, data: data[:len(data) // 2] if m.topic.endswith("view_estimate") else data)
+    with pytest.raises(BagError, match=r"cut.mcap: no body could be fused from .*\(dropped: undecodable 18\)"):
+        replay_bag(cut, tmp_path / "out.mcap", pipeline=pipeline)
+    assert main(["replay", str(cut), "--out", str(tmp_path / "out.mcap"), "-p", "fusion_mode:=average", "--quiet"]) == 1
+    assert "no body could be fused" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.mcap"]

@@ -237,6 +237,8 @@ class BagWriter:
             raise BagError(f"{self.path}: exists already (remove it or choose another output)")
         if not self.path.parent.is_dir():
             raise BagError(f"{self.path}: parent directory {self.path.parent} does not exist")
+        if not os.access(self.path.parent, os.W_OK | os.X_OK):
+            raise BagError(f"{self.path}: cannot write into {self.path.parent}: permission denied")
         self._tmp_root = self.path.parent / f".{self.path.name}.partial-{os.getpid()}"
         self._bag_name = self.path.stem if self.single_file else self.path.name
         self._overwrite = overwrite
@@ -256,8 +258,12 @@ class BagWriter:
 
     def __enter__(self) -> "BagWriter":
         shutil.rmtree(self._tmp_root, ignore_errors=True)
-        self._tmp_root.mkdir()
-        self._stream = open(self._tmp_root / f"{self._bag_name}.mcap", "wb")
+        try:
+            self._tmp_root.mkdir()
+            self._stream = open(self._tmp_root / f"{self._bag_name}.mcap", "wb")
+        except OSError as exc:  # a read-only directory or file system, a full disk
+            shutil.rmtree(self._tmp_root, ignore_errors=True)
+            raise BagError(f"{self.path}: cannot write into {self.path.parent}: {_describe(exc)}") from None
         self._mcap = McapWriter(self._stream, chunk_size=self._chunk_size, compression=self._compression,
                                 enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile="ros2", library=f"muc_ros {__version__}")

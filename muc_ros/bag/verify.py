@@ -45,6 +45,8 @@ MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length
 _MESSAGE_HEAD = struct.Struct("<BQHIQ")  # opcode, length, channel id, sequence, log time
 _FOOTER_SIZE = 9 + 20  # opcode + length + summary_start, summary_offset_start, summary_crc
+#: what the mcap library's record parsers raise on bytes that are no valid record
+_PARSE_ERRORS = (McapError, struct.error, UnicodeDecodeError, ValueError, OverflowError, MemoryError)
 
 
 @dataclass
@@ -316,7 +318,7 @@ def _parse_body(opcode: int, body: bytes, at: int):
     stream = ReadDataStream(BytesIO(body))
     try:
         record = parser(stream)
-    except (McapError, struct.error, UnicodeDecodeError) as exc:
+    except _PARSE_ERRORS as exc:
         raise _Damage(at, f"{_name(opcode)} record does not parse: {type(exc).__name__} {exc}") from None
     if stream.count > len(body):
         raise _Damage(at, f"{_name(opcode)} record's fields take {stream.count} bytes, its length says {len(body)}")
@@ -367,7 +369,7 @@ def _scan_data(stream, size: int, summary: _Summary, check: FileCheck) -> None:
         except CRCValidationError as exc:
             raise _Damage(at, f"the data section (bytes 8 to {at}) fails its CRC: some byte in it changed "
                               f"(data end says {exc.expected:#010x}, computed {exc.actual:#010x})") from None
-        except (McapError, struct.error, UnicodeDecodeError, ValueError, MemoryError) as exc:
+        except _PARSE_ERRORS as exc:
             raise _Damage(at, f"record does not parse: {type(exc).__name__} {exc}") from None
         if first and not isinstance(record, Header):
             raise _Damage(at, f"expected the header record, found {type(record).__name__}")

@@ -290,9 +290,13 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
                     out.calls.close()
                 raise
             out.calls.close()  # every write done (or its error raised) before the bag is finished
+            result.dropped = Counter(result.stats.drops) + Counter({f"sync_{k}": v for k, v in core.sync.drops.items()})
+            if not result.bodies:  # a bag that decodes to nothing usable is an error, not an empty output
+                reasons = ", ".join(f"{k} {v}" for k, v in sorted(result.dropped.items()) if v) or "no set formed"
+                raise BagError(f"{in_path}: no body could be fused from {', '.join(input_topics)} "
+                               f"(dropped: {reasons})")
         result.wall_s = time.perf_counter() - started
         result.bag_s = reader.duration_ns / 1e9
-        result.dropped = Counter(result.stats.drops) + Counter({f"sync_{k}": v for k, v in core.sync.drops.items()})
     return result
 
 

@@ -45,6 +45,17 @@ def _selected(reader: BagReader, topics: Optional[List[str]]) -> List[TopicSumma
     return [available[t] for t in topics]
 
 
+def _message_classes(reader: BagReader, topics: List[TopicSummary]):
+    """topic -> installed rclpy message class; BagError naming the bag, the topic and the missing type."""
+    classes = {}
+    for t in topics:
+        try:
+            classes[t.name] = message_class(t.msgtype)
+        except ValueError as exc:
+            raise BagError(f"{reader.path}: topic {t.name}: {exc} (play only some topics with --topics)") from None
+    return classes
+
+
 def play(bag_path: str, options: PlayOptions) -> int:
     """Play the bag into the ROS graph; returns 0 when done (or stopped by SIGINT/SIGTERM)."""
     import rclpy
@@ -53,7 +64,7 @@ def play(bag_path: str, options: PlayOptions) -> int:
 
     with BagReader(bag_path, verify=True) as reader:
         selected = _selected(reader, options.topics)
-        classes = {t.name: message_class(t.msgtype) for t in selected}
+        classes = _message_classes(reader, selected)
         start_ns = reader.start_ns + int(options.start_offset_s * NS_PER_S)
         stop_ns = start_ns + int(options.duration_s * NS_PER_S) if options.duration_s is not None else None
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
