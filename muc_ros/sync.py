@@ -29,7 +29,8 @@ oldest and the newest stamp strictly increase; a partial candidate that would br
 Messages that are dropped are counted in ``drops`` by reason:
 ``duplicate_stamp`` / ``stamp_backwards`` (per-input stamps must increase), ``late`` (see above),
 ``queue_full`` (more than ``queue_size`` pending on an input), ``no_match`` (no partner within
-``slop_ns``), ``superseded`` (a better set was found that skips it), ``out_of_order``.
+``slop_ns``), ``superseded`` (a better set was found that skips it), ``out_of_order``,
+``time_jump`` (pending when reset() started over).
 
 The callback runs after the synchroniser's state is consistent, one set at a time, in order; an
 exception from it is counted in ``callback_errors``, handed to ``on_error`` and never leaves the
@@ -133,7 +134,17 @@ class ApproximateTimeSynchronizer:
         self._bounds = bounds
         self._partial_enabled = self.max_wait_ns is not None and self.min_views < len(names)
         self._index = {name: i for i, name in enumerate(names)}
-        n = len(names)
+        self._outbox: Deque[SyncedSet] = deque()
+        self._delivering = False
+        self._lock = threading.RLock()
+        self.drops: Counter = Counter()
+        self.partial_sets = 0
+        self.callback_errors = 0
+        self.last_refusal: Optional[str] = None
+        self._clear()
+
+    def _clear(self) -> None:
+        n = len(self.input_names)
         self._queues: List[Deque[_Entry]] = [deque() for _ in range(n)]
         self._past: List[List[_Entry]] = [[] for _ in range(n)]
         self._dropped_flag = [False] * n
@@ -146,13 +157,6 @@ class ApproximateTimeSynchronizer:
         self._cand_end = 0
         self._last_oldest: Optional[int] = None
         self._last_newest: Optional[int] = None
-        self._outbox: Deque[SyncedSet] = deque()
-        self._delivering = False
-        self._lock = threading.RLock()
-        self.drops: Counter = Counter()
-        self.partial_sets = 0
-        self.callback_errors = 0
-        self.last_refusal: Optional[str] = None
 
     # --- public API -------------------------------------------------------------------------------
 
@@ -189,6 +193,17 @@ class ApproximateTimeSynchronizer:
         with self._lock:
             self._expire(int(now_ns))
         self._deliver()
+
+    def reset(self) -> int:
+        """Start over (time jumped back: a looped or restarted bag, sim time reset), as tf2 clears its
+        buffer: pending messages are dropped (counted as ``time_jump``) and the per-input stamp order,
+        the late limits and the last set's stamps are forgotten; the counters stay. Returns the
+        number of messages dropped."""
+        with self._lock:
+            dropped = sum(len(q) + len(p) for q, p in zip(self._queues, self._past))
+            self.drops["time_jump"] += dropped
+            self._clear()
+        return dropped
 
     def pending(self) -> int:
         """Messages held, waiting for partners (a growing number means a backlog)."""

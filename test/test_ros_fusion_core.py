@@ -71,8 +71,10 @@ def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, **
     return core, sink, pipeline, warnings
 
 
-def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, transl=lambda k, c: (0.0, 0.0, 3.0)):
-    """4 cameras at 30 Hz, stamps jittered by up to 3 ms, arriving 1..6 ms later; returns the stamp rows."""
+def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, transl=lambda k, c: (0.0, 0.0, 3.0),
+                clock_offset_ns: int = 0, restamp=lambda k, c, stamp: stamp, camera=lambda k, c: CAMS[c]):
+    """4 cameras at 30 Hz, stamps jittered by up to 3 ms, arriving 1..6 ms later (plus clock_offset_ns on
+    the clock); restamp / camera change what a view says. Returns the stamp rows (as the rig took them)."""
     rng = random.Random(seed)
     events, rows = [], []
     for k in range(frames):
@@ -81,13 +83,13 @@ def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, trans
             stamp = S + k * 33_333_333 + int(rng.uniform(-3, 3) * MS)
             row[cam] = stamp
             if not skip(k, c):
-                events.append((stamp + int(rng.uniform(1, 6) * MS), c, stamp, transl(k, c)))
+                events.append((stamp + int(rng.uniform(1, 6) * MS) + clock_offset_ns, c, stamp, transl(k, c), k))
         rows.append(row)
     now = 0
-    for arrival, c, stamp, t in sorted(events):
+    for arrival, c, stamp, t, k in sorted(events):
         now = arrival
         core.tick(now)
-        core.on_view(TOPICS[c], fake_view(CAMS[c], stamp, t), now)
+        core.on_view(TOPICS[c], fake_view(camera(k, c), restamp(k, c, stamp), t), now)
     core.tick(now + S)
     return rows
 
@@ -163,7 +165,7 @@ def test_unknown_camera_and_future_stamp_are_dropped_and_warned_once_per_key():
 
 
 def test_duplicate_and_backwards_stamps_show_up_as_sync_drops():
-    core, sink, _, _ = make_core()
+    core, sink, _, _ = make_core(camera_ids=CAMS)
     core.on_view(TOPICS[0], fake_view("cam0", S), S)
     assert not core.on_view(TOPICS[0], fake_view("cam0", S), S)
     assert not core.on_view(TOPICS[0], fake_view("cam0", S - MS), S)
@@ -271,3 +273,55 @@ def test_batching_needs_a_batching_pipeline():
         make_core(pipeline=BatchingFakePipeline(), batch_size=0)
     with pytest.raises(ValueError, match="fusion_workers: got 2, expected 1, or more with batch_size > 1"):
         make_core(pipeline=BatchingFakePipeline(), fusion_workers=2)
+
+
+def _cameras_per_set(sink) -> List[int]:
+    return [len(b.camera_ids) for b in sink.bodies]
+
+
+def test_one_far_future_view_does_not_lock_its_camera_out():
+    """cam0's view of frame 10 stamped 0.5 s ahead: dropped as a lone outlier, cam0 in the very next set."""
+    core, sink, _, warnings = make_core()
+    rows = feed_frames(core, 30, restamp=lambda k, c, stamp: stamp + S // 2 if (k, c) == (10, 0) else stamp)
+    by_stamp = {b.view_stamps_ns[b.camera_ids.index("cam1")]: b for b in sink.bodies}
+    assert "cam0" not in by_stamp[rows[10]["cam1"]].camera_ids
+    assert all("cam0" in by_stamp[row["cam1"]].camera_ids for row in rows[11:])
+    assert len(sink.bodies) == 30 and _cameras_per_set(sink).count(4) == 29
+    _, _, drops = core.report(3 * S)
+    assert drops.values["drops.stamp_outlier"] == "1" and "drops.sync_stamp_backwards" not in drops.values
+    assert any("did not follow it" in m for _, m in warnings)
+
+
+def test_one_foreign_camera_id_first_does_not_lock_the_topic_out():
+    """The first message on cam0's topic says 'cam9': the topic still learns cam0 and fuses it from the next set."""
+    core, sink, _, warnings = make_core()
+    feed_frames(core, 30, camera=lambda k, c: "cam9" if (k, c) == (0, 0) else CAMS[c])
+    assert _cameras_per_set(sink) == [3] + [4] * 29
+    assert all(b.camera_ids.count("cam0") == 1 for b in sink.bodies[1:])
+    _, _, drops = core.report(3 * S)
+    assert drops.values["drops.unknown_camera"] == "1"
+    assert any("'cam9'" in m and "agree on 'cam0'" in m for _, m in warnings)
+
+
+def test_a_looped_bag_starts_over_once_per_loop_with_the_wall_clock():
+    """Stamps start again (bag play --loop), the clock goes on: every set of every pass is fused."""
+    core, sink, _, warnings = make_core(mesh_rate=15.0)
+    feed_frames(core, 30)
+    first_meshes = len(sink.meshes)
+    for loop in (1, 2):
+        feed_frames(core, 30, clock_offset_ns=loop * 3 * S)
+    _, output, drops = core.report(10 * S)
+    assert output.values["time_jumps"] == "2" and "stamps on 'cam" in output.values["last_time_jump"]
+    assert len(sink.bodies) >= 88, "a pass lost more than its first set"
+    assert len(sink.meshes) >= 3 * first_meshes - 2, "the mesh rate limit did not start over"
+    assert sum(k == "time_jump" for k, _ in warnings) == 2
+
+
+def test_sim_time_going_back_starts_over_once():
+    """Clock and stamps both start again (use_sim_time with a looped /clock): one reset per loop."""
+    core, sink, _, _ = make_core(**{"smoothing.enabled": True})
+    feed_frames(core, 30)
+    feed_frames(core, 30)
+    _, output, _ = core.report(3 * S)
+    assert output.values["time_jumps"] == "1" and len(sink.bodies) >= 58
+    assert "clock went back" in output.values["last_time_jump"] or "stamps on" in output.values["last_time_jump"]

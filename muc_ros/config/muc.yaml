@@ -57,7 +57,7 @@
   ros__parameters:
     view_topics: [cam0/view_estimate, cam1/view_estimate, cam2/view_estimate, cam3/view_estimate]
     camera_ids: [""]            # expected camera id per view topic, same order; [""] = learn each
-                                #   topic's id from its first message (another id later: dropped)
+                                #   topic's id from its first 3 agreeing messages (others: dropped)
     reference_camera: ""        # camera whose optical frame the body is expressed in ("" = first)
     # synchronisation (muc_ros.sync: message_filters' ApproximateTime + partial sets)
     slop: 0.02                  # widest time spread of one set
@@ -67,6 +67,9 @@
     min_period: 0.02            # shortest gap between two frames of one camera (below the frame
                                 #   period): a complete set goes out at once (0 = wait one frame)
     max_future: 1.0             # views stamped further ahead of the node's clock are dropped
+    max_stamp_jump: 0.25        # a view that moves its camera's stamps further (ahead beyond the time
+                                #   passed, or back) waits for the camera's next view: a lone outlier
+                                #   is dropped, a confirmed jump back (bag loop, seek) starts over
     # fusion
     encoder: simulated          # encoder backend of the views: simulated | smplerx | landmarks; picks
                                 #   the shipped fusion checkpoint for its tokens when fusion_checkpoint is ""

@@ -18,6 +18,7 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Protocol, Sequenc
 import numpy as np
 
 from muc_ros.core.diagnostics import NodeStats, StatusReport
+from muc_ros.core.view_gate import CameraIdVote, StampGuard
 from muc_ros.fusion.smoothing import OneEuroConfig, SmplxSmoother
 from muc_ros.geometry.types import NS_PER_S, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
@@ -53,6 +54,7 @@ class FusionSettings:
     max_wait_ns: int
     min_period_ns: int
     max_future_ns: int
+    max_stamp_jump_ns: int
     mesh_period_ns: Optional[int]  # None = no mesh output
     marker_period_ns: Optional[int]
     marker_face_stride: int
@@ -72,7 +74,8 @@ class FusionSettings:
         return cls(view_topics=topics, camera_ids=ids, reference_camera=p["reference_camera"],
                    slop_ns=int(p["slop"] * NS_PER_S), queue_size=p["queue_size"], min_views=p["min_views"],
                    max_wait_ns=int(p["max_wait"] * NS_PER_S), min_period_ns=int(p["min_period"] * NS_PER_S),
-                   max_future_ns=int(p["max_future"] * NS_PER_S), mesh_period_ns=period(p["mesh_rate"]),
+                   max_future_ns=int(p["max_future"] * NS_PER_S),
+                   max_stamp_jump_ns=int(p["max_stamp_jump"] * NS_PER_S), mesh_period_ns=period(p["mesh_rate"]),
                    marker_period_ns=period(p["marker_rate"]), marker_face_stride=p["marker_face_stride"],
                    smoothing=smoothing)
 
@@ -152,6 +155,9 @@ class FusionCore:
         self._fusion_workers = fusion_workers
         self._workers = ThreadPoolExecutor(fusion_workers, "fusion") if fusion_workers > 1 else None
         self._running: Deque[Tuple[List[_Completed], Future]] = deque()  # batches being fused, oldest first
+        self._votes = {t: CameraIdVote() for t, cid in self._camera_of_topic.items() if not cid}
+        self._guard = StampGuard(settings.max_stamp_jump_ns)
+        self._last_jump: Optional[Tuple[str, int]] = None  # (what, the stamp it jumped to)
         stats.expect(settings.view_topics)
         self.sync = ApproximateTimeSynchronizer(
             settings.view_topics, slop_ns=settings.slop_ns, queue_size=settings.queue_size,
@@ -166,29 +172,87 @@ class FusionCore:
         return self.settings.reference_camera or self._camera_of_topic[self.settings.view_topics[0]]
 
     def on_view(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
-        """A converted, validated view from `topic` at clock now_ns; False when it was dropped."""
-        self._clock_ns = now_ns
+        """A converted, validated view from `topic` at clock now_ns; False when it was dropped.
+
+        A view may be held a little (view_gate): until its topic's first views agree on a camera id,
+        or, after a jump of its stamp, until the camera's next view shows whether the jump was real.
+        """
+        self._follow_clock(now_ns)
         self.stats.received(topic, now_ns)
         expected = self._camera_of_topic.get(topic)
         if expected is None:
             return self.reject(topic, InvalidInput(f"view on unexpected topic '{topic}'", "unknown_topic"))
         if not expected:
-            if view.camera_id in self._camera_of_topic.values():
-                return self.reject(topic, InvalidInput(
-                    f"camera '{view.camera_id}' on '{topic}' is already bound to another view topic", "unknown_camera"))
-            self._camera_of_topic[topic] = expected = view.camera_id
+            return self._vote(topic, view, now_ns)
         if view.camera_id != expected:
             return self.reject(topic, InvalidInput(
                 f"camera '{view.camera_id}' on '{topic}', expected '{expected}'", "unknown_camera"))
+        return self._screen(topic, view, now_ns)
+
+    def _vote(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
+        """A view of a topic whose camera id is still to be learned (CameraIdVote)."""
+        if view.camera_id in self._camera_of_topic.values():
+            return self.reject(topic, InvalidInput(
+                f"camera '{view.camera_id}' on '{topic}' is already bound to another view topic", "unknown_camera"))
+        decided = self._votes[topic].offer(view.camera_id, view)
+        if decided is None:
+            return True
+        camera_id, views, others = decided
+        self._camera_of_topic[topic] = camera_id
+        del self._votes[topic]
+        for other, _ in others:
+            self.reject(topic, InvalidInput(f"camera '{other}' on '{topic}', whose first views agree on "
+                                            f"'{camera_id}'", "unknown_camera"))
+        return all([self._screen(topic, v, now_ns) for v in views])
+
+    def _screen(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
+        """The stamp checks (max_future, StampGuard), then the synchroniser."""
         if view.stamp_ns - now_ns > self.settings.max_future_ns:
             return self.reject(topic, InvalidInput(
                 f"view from '{view.camera_id}' stamped {(view.stamp_ns - now_ns) / 1e9:.3f} s in the future "
                 f"(max_future {self.settings.max_future_ns / 1e9:g} s)", "future_stamp"))
-        if self.sync.add(topic, view.stamp_ns, view, now_ns):
-            return True
-        reason = self.sync.last_refusal
-        self.warn(f"sync_{reason}:{topic}", f"view from '{view.camera_id}' at {view.stamp_ns} ns dropped: {reason}")
-        return False
+        screened = self._guard.offer(topic, view.stamp_ns, view, now_ns)
+        for dropped, reason in screened.dropped:
+            why = ("time jumped back before it was passed on" if reason == "time_jump" else
+                   "its stamp jumped and the camera's next view did not follow it")
+            self.reject(topic, InvalidInput(f"view from '{dropped.camera_id}' at {dropped.stamp_ns} ns: {why}", reason))
+        if screened.jump_back is not None:
+            before, after = screened.jump_back
+            self.time_jump(f"stamps on '{topic}' went back from {before / 1e9:.3f} s to {after / 1e9:.3f} s", after)
+        passed = True
+        for stamp, item in screened.passed:
+            if not self.sync.add(topic, stamp, item, now_ns):
+                reason = self.sync.last_refusal
+                self.warn(f"sync_{reason}:{topic}", f"view from '{item.camera_id}' at {stamp} ns dropped: {reason}")
+                passed = False
+        return passed
+
+    def _follow_clock(self, now_ns: int) -> None:
+        """Keep the clock; a clock that goes back (sim time restarted, a looped bag's /clock) resets."""
+        if now_ns < self._clock_ns - self.settings.max_stamp_jump_ns:
+            held = self._guard.reset()  # their arrival times are on the old clock
+            if held:
+                self.stats.drop("time_jump", len(held))
+            recent = self._last_jump is not None and abs(now_ns - self._last_jump[1]) <= self.settings.max_stamp_jump_ns
+            if not recent:  # unless the stamps jumped there already
+                self.time_jump(f"clock went back from {self._clock_ns / 1e9:.3f} s to {now_ns / 1e9:.3f} s", now_ns)
+        self._clock_ns = now_ns
+
+    def time_jump(self, what: str, to_ns: int) -> None:
+        """Time went back (what: which clock or stamps, from and to): start over as tf2 buffers do.
+
+        Sets already complete (batched) are fused first; the synchroniser's pending views are dropped
+        (sync drops.time_jump), and smoothing and the output rate limits start again. Counted in
+        diagnostics as time_jumps, with last_time_jump saying what jumped."""
+        self.flush()
+        pending = self.sync.reset()
+        if self._smoother is not None:
+            self._smoother.reset()
+        self._last_out.clear()
+        self._last_jump = (what, to_ns)
+        self.stats.count("time_jumps")
+        self.warn("time_jump", f"time jumped back: {what}; synchroniser, smoothing and rate limits start again "
+                               f"({pending} pending views dropped)")
 
     def reject(self, topic: str, error: InvalidInput) -> bool:
         """Count and (throttled) warn about a bad message from `topic`; always False."""
@@ -198,7 +262,7 @@ class FusionCore:
 
     def tick(self, now_ns: int) -> None:
         """Let time pass (a timer): partial sets for silent cameras go out here."""
-        self._clock_ns = now_ns
+        self._follow_clock(now_ns)
         self.sync.tick(now_ns)
 
     def flush(self, wait: bool = True) -> None:
@@ -327,6 +391,8 @@ class FusionCore:
         """Diagnostics: input rate per view topic, sets fused / partial, latency p50/p95, drops by reason."""
         statuses = self.stats.report(now_ns, extra_drops={f"sync_{k}": v for k, v in self.sync.drops.items()})
         statuses[1].values["pending_views"] = str(self.sync.pending())
+        if self._last_jump is not None:
+            statuses[1].values["last_time_jump"] = self._last_jump[0]
         return statuses
 
 

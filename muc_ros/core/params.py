@@ -92,7 +92,7 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
               "ViewEstimate topics to fuse, one per camera (relative names follow the node's namespace)",
               check=lambda v: len(v) >= 1 and _unique_names(v), allowed="a non-empty list of unique topic names"),
     ParamSpec("camera_ids", [""], "camera id expected on each view topic, same order; [''] = take each "
-              "topic's id from its first message. A message with another id is dropped (unknown_camera)",
+              "topic's id from its first 3 agreeing messages. A message with another id is dropped (unknown_camera)",
               check=lambda v: v == [""] or _unique_names(v), allowed="[''] or a list of unique non-empty ids"),
     ParamSpec("reference_camera", "", "camera whose optical frame the fused body is expressed in "
               "('' = the first camera)"),
@@ -109,6 +109,11 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
               allowed="a number >= 0 (seconds), below the cameras' frame period"),
     ParamSpec("max_future", 1.0, "views stamped further than this ahead of the node's clock are dropped, "
               "seconds", check=_positive, allowed="a number > 0 (seconds)"),
+    ParamSpec("max_stamp_jump", 0.25, "largest step one view may move its camera's stamps, seconds: a view further "
+              "ahead of the previous one (beyond the time between their arrivals) or behind it waits for the "
+              "camera's next view; a lone outlier is dropped (stamp_outlier), a confirmed jump back (bag loop, "
+              "seek, restart) or a clock going back resets synchroniser, smoothing and rate limits (time_jumps)",
+              check=_positive, allowed="a number > 0 (seconds), above the cameras' frame period"),
     ParamSpec("encoder", "simulated", "encoder backend the views come from: picks the shipped fusion checkpoint "
               "made for its token space when fusion_checkpoint is ''", choices=tuple(backend_names())),
     ParamSpec("fusion_checkpoint", "", "fusion network checkpoint ('' = the one shipped for `encoder`)"),
