@@ -296,11 +296,11 @@ def test_one_foreign_camera_id_first_does_not_lock_the_topic_out():
     """The first message on cam0's topic says 'cam9': the topic still learns cam0 and fuses it from the next set."""
     core, sink, _, warnings = make_core()
     feed_frames(core, 30, camera=lambda k, c: "cam9" if (k, c) == (0, 0) else CAMS[c])
-    assert _cameras_per_set(sink) == [3] + [4] * 29
-    assert all(b.camera_ids.count("cam0") == 1 for b in sink.bodies[1:])
-    _, _, drops = core.report(3 * S)
-    assert drops.values["drops.unknown_camera"] == "1"
-    assert any("'cam9'" in m and "agree on 'cam0'" in m for _, m in warnings)
+    assert len(sink.bodies) == 30 and _cameras_per_set(sink) == [4] * 30
+    assert "cam9" in sink.bodies[0].camera_ids and all("cam0" in b.camera_ids for b in sink.bodies[1:])
+    _, output, _ = core.report(3 * S)
+    assert output.values["camera_id_changes"] == "1"
+    assert any("first view said 'cam9', the next ones 'cam0'" in m for _, m in warnings)
 
 
 def test_a_looped_bag_starts_over_once_per_loop_with_the_wall_clock():

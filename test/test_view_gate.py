@@ -1,10 +1,10 @@
-"""StampGuard and CameraIdVote (muc_ros.core.view_gate): what a view passes before the synchroniser."""
+"""StampGuard and CameraIdBinding (muc_ros.core.view_gate): what a view passes before the synchroniser."""
 
 from __future__ import annotations
 
 import pytest
 
-from muc_ros.core.view_gate import CameraIdVote, StampGuard
+from muc_ros.core.view_gate import CameraIdBinding, StampGuard
 from muc_ros.sync import ApproximateTimeSynchronizer
 
 MS = 1_000_000
@@ -64,14 +64,30 @@ def test_a_first_view_far_ahead_of_the_other_cameras_waits_for_its_next():
         StampGuard(0)
 
 
-def test_camera_id_vote_needs_agreeing_messages_and_reports_the_others():
-    vote = CameraIdVote(votes=3)
-    assert [vote.offer(cid, i) for i, cid in enumerate(["cam9", "cam0", "cam0"])] == [None] * 3
-    assert vote.offer("cam0", 3) == ("cam0", [1, 2, 3], [("cam9", 0)])
-    vote = CameraIdVote(votes=2)
-    assert vote.offer("x", 0) is None and vote.offer("y", 1) is None
-    assert vote.offer("z", 2) is None and vote.pending() == 2  # no majority possible: the oldest goes
-    assert vote.offer("z", 3) == ("z", [2, 3], [("y", 1)])
+def _bind(binding, ids):
+    """Offer views named by index; returns (passed, dropped ids, rebinds) over the sequence."""
+    passed, dropped, rebinds = [], [], []
+    for i, cid in enumerate(ids):
+        out = binding.offer(cid, i)
+        passed += out.passed
+        dropped += [d for _, d in out.dropped]
+        rebinds += [out.rebound] if out.rebound else []
+    return passed, dropped, rebinds
+
+
+def test_the_first_id_binds_at_once_and_a_lone_foreign_first_view_gives_way():
+    assert _bind(CameraIdBinding(), ["cam0"] * 4) == ([0, 1, 2, 3], [], [])
+    binding = CameraIdBinding()
+    assert _bind(binding, ["cam9", "cam0", "cam0", "cam0", "cam9"]) == ([0, 1, 2, 3], ["cam9"], [("cam9", "cam0")])
+    assert binding.camera_id == "cam0" and binding.settled
+
+
+def test_a_stray_id_among_the_first_views_is_dropped_and_a_settled_id_stays():
+    binding = CameraIdBinding()
+    assert _bind(binding, ["cam0", "cam0", "cam5", "cam0", "cam7", "cam7"]) == ([0, 1, 3], ["cam5", "cam7", "cam7"], [])
+    assert binding.camera_id == "cam0"
+    with pytest.raises(ValueError, match="votes"):
+        CameraIdBinding(votes=0)
 
 
 def test_synchroniser_reset_forgets_stamps_and_counts_what_was_pending():

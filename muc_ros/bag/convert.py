@@ -102,6 +102,20 @@ def view_to_msg(view: ViewEstimate):
     )
 
 
+VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
+
+
+def view_from_cdr(data: bytes | memoryview, where: str = "") -> ViewEstimate:
+    """Serialized ViewEstimate bytes -> ViewEstimate, validated; InvalidInput 'undecodable' for bytes that
+    are no ViewEstimate (cut short, a sequence length past the end, ...), naming `where` and the size."""
+    try:
+        msg = muc_typestore().deserialize_cdr(data, VIEW_TYPE)
+    except Exception as exc:  # noqa: BLE001 -- any failure to parse untrusted bytes is the sender's
+        raise InvalidInput(f"{where}{len(data)} bytes do not decode as a {VIEW_TYPE}: {type(exc).__name__}: {exc}",
+                           "undecodable") from None
+    return view_from_msg(msg)
+
+
 def view_from_msg(msg) -> ViewEstimate:
     where = f"ViewEstimate from camera '{msg.camera_id}': "
     return ViewEstimate(

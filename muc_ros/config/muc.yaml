@@ -70,6 +70,10 @@
     max_stamp_jump: 0.25        # a view that moves its camera's stamps further (ahead beyond the time
                                 #   passed, or back) waits for the camera's next view: a lone outlier
                                 #   is dropped, a confirmed jump back (bag loop, seek) starts over
+    # load shedding
+    max_message_size: 4194304   # bytes; larger views are dropped before decoding (drops.oversized)
+    fusion_queue: 3             # completed sets waiting for fusion; beyond, the oldest is dropped
+                                #   (drops.overload): a burst leaves no backlog
     # fusion
     encoder: simulated          # encoder backend of the views: simulated | smplerx | landmarks; picks
                                 #   the shipped fusion checkpoint for its tokens when fusion_checkpoint is ""

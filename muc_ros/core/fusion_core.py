@@ -18,7 +18,8 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Protocol, Sequenc
 import numpy as np
 
 from muc_ros.core.diagnostics import NodeStats, StatusReport
-from muc_ros.core.view_gate import CameraIdVote, StampGuard
+from muc_ros.core.shedding import SheddingWorker
+from muc_ros.core.view_gate import CameraIdBinding, StampGuard
 from muc_ros.fusion.smoothing import OneEuroConfig, SmplxSmoother
 from muc_ros.geometry.types import NS_PER_S, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
@@ -55,6 +56,7 @@ class FusionSettings:
     min_period_ns: int
     max_future_ns: int
     max_stamp_jump_ns: int
+    max_message_bytes: int
     mesh_period_ns: Optional[int]  # None = no mesh output
     marker_period_ns: Optional[int]
     marker_face_stride: int
@@ -75,18 +77,22 @@ class FusionSettings:
                    slop_ns=int(p["slop"] * NS_PER_S), queue_size=p["queue_size"], min_views=p["min_views"],
                    max_wait_ns=int(p["max_wait"] * NS_PER_S), min_period_ns=int(p["min_period"] * NS_PER_S),
                    max_future_ns=int(p["max_future"] * NS_PER_S),
-                   max_stamp_jump_ns=int(p["max_stamp_jump"] * NS_PER_S), mesh_period_ns=period(p["mesh_rate"]),
+                   max_stamp_jump_ns=int(p["max_stamp_jump"] * NS_PER_S), max_message_bytes=p["max_message_size"],
+                   mesh_period_ns=period(p["mesh_rate"]),
                    marker_period_ns=period(p["marker_rate"]), marker_face_stride=p["marker_face_stride"],
                    smoothing=smoothing)
 
 
 @dataclass
 class _Completed:
-    """A synchronised set as completed: the set, its stamp (ns), the clock then (ns)."""
+    """A synchronised set as completed: the set, its stamp (ns), the clock then (ns), the reference
+    camera then, and when (time.perf_counter(), s: FusedBody.latency_ms counts from here)."""
 
     synced: SyncedSet
     stamp_ns: int
     clock_ns: int
+    reference: str
+    completed_s: float
 
 
 def set_stamp_ns(views: Sequence[ViewEstimate], reference_camera: str) -> int:
@@ -119,18 +125,27 @@ class FusionCore:
     waits for a descheduled thread; batches are still emitted in order, from the calling thread.
     emit_clock(now_ns), if given, is called before a set's outputs go to the sink with the clock at
     which the set was completed (a batched set's outputs leave later than that).
+
+    live_queue (the live node: latency counts, and a burst must not leave a backlog): completed sets
+    are fused on a worker thread of their own (core.shedding.SheddingWorker), so views are taken in
+    at decoding speed whatever the fusion does; at most live_queue sets wait, and when another set
+    completes the oldest waiting one is dropped (drops.overload). Outputs then come from that
+    thread; drain() waits for them.
     """
 
     def __init__(self, settings: FusionSettings, pipeline: Any, sink: FusionSink, stats: NodeStats,
                  warn: Callable[[str, str], None], pose_body: Optional[PoseBody] = None,
                  vertex_region: Optional[np.ndarray] = None, parents: Optional[np.ndarray] = None,
-                 batch_size: int = 1, emit_clock: Optional[Callable[[int], None]] = None, fusion_workers: int = 1):
+                 batch_size: int = 1, emit_clock: Optional[Callable[[int], None]] = None, fusion_workers: int = 1,
+                 live_queue: Optional[int] = None):
         if settings.smoothing is not None and pose_body is None:
             raise ValueError("smoothing needs pose_body to re-pose the mesh from the smoothed parameters")
         if batch_size < 1:
             raise ValueError(f"batch_size: got {batch_size}, expected >= 1")
         if fusion_workers < 1 or (fusion_workers > 1 and batch_size == 1):
             raise ValueError(f"fusion_workers: got {fusion_workers}, expected 1, or more with batch_size > 1")
+        if live_queue is not None and batch_size > 1:
+            raise ValueError("live_queue is for sets fused one at a time (batch_size 1)")
         if batch_size > 1 and not hasattr(pipeline, "fuse_prepared"):
             raise ValueError(f"batch_size {batch_size} needs a pipeline with prepare / fuse_prepared "
                              f"(FusionPipeline), got {type(pipeline).__name__}")
@@ -155,7 +170,9 @@ class FusionCore:
         self._fusion_workers = fusion_workers
         self._workers = ThreadPoolExecutor(fusion_workers, "fusion") if fusion_workers > 1 else None
         self._running: Deque[Tuple[List[_Completed], Future]] = deque()  # batches being fused, oldest first
-        self._votes = {t: CameraIdVote() for t, cid in self._camera_of_topic.items() if not cid}
+        self._live = None if live_queue is None else SheddingWorker(self._fuse_live, self._overloaded, live_queue,
+                                                                    name="fusion-live")
+        self._bindings = {t: CameraIdBinding() for t, cid in self._camera_of_topic.items() if not cid}
         self._guard = StampGuard(settings.max_stamp_jump_ns)
         self._last_jump: Optional[Tuple[str, int]] = None  # (what, the stamp it jumped to)
         stats.expect(settings.view_topics)
@@ -169,7 +186,17 @@ class FusionCore:
     @property
     def reference_camera(self) -> str:
         """The configured reference camera, else the first topic's camera (once known)."""
-        return self.settings.reference_camera or self._camera_of_topic[self.settings.view_topics[0]]
+        first = self.settings.view_topics[0]
+        return self.settings.reference_camera or self._camera_of_topic.get(first) or \
+            getattr(self._bindings.get(first), "camera_id", None) or ""
+
+    def accept_size(self, topic: str, num_bytes: int) -> bool:
+        """A serialized view of num_bytes on `topic`, before it is decoded: False (counted as
+        oversized) above max_message_size, so a huge message costs no decoding."""
+        if num_bytes <= self.settings.max_message_bytes:
+            return True
+        return self.reject(topic, InvalidInput(f"{num_bytes} bytes, over max_message_size "
+                                               f"{self.settings.max_message_bytes}", "oversized"))
 
     def on_view(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
         """A converted, validated view from `topic` at clock now_ns; False when it was dropped.
@@ -183,27 +210,31 @@ class FusionCore:
         if expected is None:
             return self.reject(topic, InvalidInput(f"view on unexpected topic '{topic}'", "unknown_topic"))
         if not expected:
-            return self._vote(topic, view, now_ns)
+            return self._learn(topic, view, now_ns)
         if view.camera_id != expected:
             return self.reject(topic, InvalidInput(
                 f"camera '{view.camera_id}' on '{topic}', expected '{expected}'", "unknown_camera"))
         return self._screen(topic, view, now_ns)
 
-    def _vote(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
-        """A view of a topic whose camera id is still to be learned (CameraIdVote)."""
-        if view.camera_id in self._camera_of_topic.values():
+    def _learn(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
+        """A view of a topic that learns its camera id (CameraIdBinding)."""
+        taken = {b.camera_id for t, b in self._bindings.items() if t != topic} | set(self._camera_of_topic.values())
+        if view.camera_id in taken:
             return self.reject(topic, InvalidInput(
                 f"camera '{view.camera_id}' on '{topic}' is already bound to another view topic", "unknown_camera"))
-        decided = self._votes[topic].offer(view.camera_id, view)
-        if decided is None:
-            return True
-        camera_id, views, others = decided
-        self._camera_of_topic[topic] = camera_id
-        del self._votes[topic]
-        for other, _ in others:
-            self.reject(topic, InvalidInput(f"camera '{other}' on '{topic}', whose first views agree on "
-                                            f"'{camera_id}'", "unknown_camera"))
-        return all([self._screen(topic, v, now_ns) for v in views])
+        binding = self._bindings[topic]
+        bound = binding.offer(view.camera_id, view)
+        if bound.rebound is not None:
+            self.stats.count("camera_id_changes")
+            self.warn(f"rebound:{topic}", f"'{topic}' is camera '{bound.rebound[1]}': its first view said "
+                                          f"'{bound.rebound[0]}', the next ones '{bound.rebound[1]}'")
+        for other, camera_id in bound.dropped:
+            self.reject(topic, InvalidInput(f"camera '{camera_id}' on '{topic}', which its views bound to "
+                                            f"'{binding.camera_id}'", "unknown_camera"))
+        if binding.settled:
+            self._camera_of_topic[topic] = binding.camera_id
+            del self._bindings[topic]
+        return all([self._screen(topic, v, now_ns) for v in bound.passed]) and bool(bound.passed)
 
     def _screen(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
         """The stamp checks (max_future, StampGuard), then the synchroniser."""
@@ -246,9 +277,14 @@ class FusionCore:
         diagnostics as time_jumps, with last_time_jump saying what jumped."""
         self.flush()
         pending = self.sync.reset()
-        if self._smoother is not None:
-            self._smoother.reset()
-        self._last_out.clear()
+        if self._live is None:
+            self._restart_outputs()
+        else:
+            with self._live.lock:  # the set being fused goes out first; the waiting ones are from before
+                stale = self._live.clear()
+                self.stats.drop("time_jump", len(stale))
+                pending += len(stale)
+                self._restart_outputs()
         self._last_jump = (what, to_ns)
         self.stats.count("time_jumps")
         self.warn("time_jump", f"time jumped back: {what}; synchroniser, smoothing and rate limits start again "
@@ -259,6 +295,11 @@ class FusionCore:
         self.stats.drop(error.reason)
         self.warn(f"{error.reason}:{topic}", f"dropped a message on '{topic}': {error}")
         return False
+
+    def _restart_outputs(self) -> None:
+        if self._smoother is not None:
+            self._smoother.reset()
+        self._last_out.clear()
 
     def tick(self, now_ns: int) -> None:
         """Let time pass (a timer): partial sets for silent cameras go out here."""
@@ -290,6 +331,12 @@ class FusionCore:
         self.flush()
         if self._workers is not None:
             self._workers.shutdown()
+        if self._live is not None:
+            self._live.close()
+
+    def drain(self, timeout_s: float = 10.0) -> bool:
+        """live_queue: wait until every waiting set is fused and emitted (False on timeout)."""
+        return self._live is None or self._live.drain(timeout_s)
 
     def _emit_batch(self, sets: List["_Completed"], fused: Callable[[], List[Any]]) -> None:
         """Emit every set of a batch in order; fused() -> their outputs (an error counts for each set)."""
@@ -312,30 +359,52 @@ class FusionCore:
         self.warn(f"fusion_error:{type(exc).__name__}", f"fusing the set at {synced.newest_ns} ns failed: {exc!r}")
 
     def _fuse_set(self, synced: SyncedSet) -> None:
+        """The synchroniser's callback: fuse the set now, hand it to the live worker, or queue it for a batch."""
         views: List[ViewEstimate] = list(synced.items.values())
         reference = self.reference_camera
-        done = _Completed(synced, set_stamp_ns(views, reference), self._clock_ns)
-        t0 = time.perf_counter()
-        try:
-            if self.batch_size == 1:
-                out = self.pipeline.fuse(views, reference, done.stamp_ns)
-            else:
+        done = _Completed(synced, set_stamp_ns(views, reference), self._clock_ns, reference, time.perf_counter())
+        if self._live is not None:
+            self._live.put(done)
+        elif self.batch_size == 1:
+            self._fuse_one(done)
+        else:
+            try:
                 prepared = self.pipeline.prepare(views, reference, done.stamp_ns)
+            except InvalidInput as exc:
+                self._not_fused(done, exc)
+                return
+            self._queue.append((done, prepared))
+            if len(self._queue) >= self.batch_size:
+                self.flush(wait=False)
+
+    def _fuse_one(self, done: _Completed) -> None:
+        try:
+            out = self.pipeline.fuse(list(done.synced.items.values()), done.reference, done.stamp_ns)
         except InvalidInput as exc:
-            self.stats.drop(f"fusion_{exc.reason}")
-            self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
+            self._not_fused(done, exc)
             return
-        if self.batch_size == 1:
-            self._emit(done, out, (time.perf_counter() - t0) * 1e3)
-            return
-        self._queue.append((done, prepared))
-        if len(self._queue) >= self.batch_size:
-            self.flush(wait=False)
+        self._emit(done, out, (time.perf_counter() - done.completed_s) * 1e3)
+
+    def _fuse_live(self, done: _Completed) -> None:
+        """On the live worker: what the synchroniser's on_error does for an inline set, here."""
+        try:
+            self._fuse_one(done)
+        except Exception as exc:  # noqa: BLE001 -- count, warn, go on with the next set
+            self._on_sync_error(done.synced, exc)
+
+    def _overloaded(self, done: _Completed) -> None:
+        self.stats.drop("overload")
+        self.warn("overload", f"fusion is behind: dropped the set at {done.stamp_ns} ns that waited longest "
+                              f"(more than {self._live.depth} completed sets waiting)")
+
+    def _not_fused(self, done: _Completed, exc: InvalidInput) -> None:
+        self.stats.drop(f"fusion_{exc.reason}")
+        self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
 
     def _emit(self, done: _Completed, out: Any, fuse_ms: float) -> None:
         """Smooth one fused set and hand body, mesh and markers (when due) to the sink.
 
-        fuse_ms: the set's fusion time; FusedBody.latency_ms = that plus the smoothing here."""
+        fuse_ms: the time since the set completed; FusedBody.latency_ms = that plus the smoothing here."""
         t0 = time.perf_counter()
         stamp = done.stamp_ns
         body = dataclasses.replace(out.body, stamp_ns=stamp)

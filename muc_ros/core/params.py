@@ -114,6 +114,12 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
               "camera's next view; a lone outlier is dropped (stamp_outlier), a confirmed jump back (bag loop, "
               "seek, restart) or a clock going back resets synchroniser, smoothing and rate limits (time_jumps)",
               check=_positive, allowed="a number > 0 (seconds), above the cameras' frame period"),
+    ParamSpec("max_message_size", 4 * 1024 * 1024, "views larger than this many bytes (serialized) are dropped on "
+              "arrival, before any decoding (drops.oversized); a ViewEstimate with SMPLer-X tokens takes ~100 kB",
+              check=lambda v: isinstance(v, int) and v >= 1024, allowed="an integer >= 1024 (bytes)"),
+    ParamSpec("fusion_queue", 3, "completed sets that may wait for the fusion network, which runs beside the "
+              "reception; when another set completes, the oldest waiting one is dropped (drops.overload), so a "
+              "burst leaves no backlog", check=lambda v: isinstance(v, int) and v >= 1, allowed="an integer >= 1"),
     ParamSpec("encoder", "simulated", "encoder backend the views come from: picks the shipped fusion checkpoint "
               "made for its token space when fusion_checkpoint is ''", choices=tuple(backend_names())),
     ParamSpec("fusion_checkpoint", "", "fusion network checkpoint ('' = the one shipped for `encoder`)"),

@@ -32,7 +32,7 @@ from muc_ros.core.fusion_core import FusionCore, FusionSettings, body_model_info
 from muc_ros.core.params import FUSION_PARAMS, ParameterError, validate_fusion
 from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ImageFrame, InvalidInput, ViewEstimate
 
-VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
+VIEW_TYPE = C.VIEW_TYPE
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 GROUND_TRUTH_TYPE = "muc_msgs/msg/BodyGroundTruth"
@@ -303,13 +303,16 @@ def replay_bag(in_path: Path | str, out_path: Path | str, params: Optional[Dict[
 def _on_input(reader: BagReader, writer: _OutputQueue, core: FusionCore, encoder: Optional[_ImageEncoder], topic: str,
               message) -> None:
     """One view (or image, through the encoder) into the core; InvalidInput for what cannot be used."""
-    try:
-        msg = reader.deserialize(message)
-    except BagError as exc:
-        raise InvalidInput(str(exc), "undecodable") from None
     if encoder is None:
-        view = C.view_from_msg(msg)
+        if not core.accept_size(topic, len(message.data)):
+            return
+        view = C.view_from_cdr(message.data, f"{reader.path}: topic {message.topic}, message at log time "
+                                             f"{message.log_time_ns} ns: ")
     else:
+        try:
+            msg = reader.deserialize(message)
+        except BagError as exc:
+            raise InvalidInput(str(exc), "undecodable") from None
         view = encoder.estimate(_namespace(message.topic), msg)
         if view is None:
             core.stats.drop("no_person")

@@ -4,9 +4,10 @@ Two single messages used to lock a camera out: a view stamped far ahead (every l
 was then "backwards" until the clock caught up with it), and a first message with a foreign
 camera id on a topic that learns its id (every later, right one was "unknown"). Here neither can:
 
-- CameraIdVote: a topic without a configured id takes the id that CAMERA_ID_VOTES of its first
-  messages agree on (holding them meanwhile, at most 2 * CAMERA_ID_VOTES - 1); the others are
-  reported and dropped.
+- CameraIdBinding: a topic without a configured id takes its first view's id at once, but until
+  CAMERA_ID_VOTES views agree with it a view with another id is held, and if the next view agrees
+  with that one instead, the first was the foreign one: the topic takes the new id (both views
+  pass). Views with other ids are reported and dropped.
 - StampGuard: per topic, a view whose stamp runs ahead of the previous view's by more than
   `max_jump_ns` beyond the time that passed between their arrivals, or falls behind it by more
   than `max_jump_ns`, is held, not passed on. The topic's next view decides: if it goes on from the
@@ -19,11 +20,10 @@ camera id on a topic that learns its id (every later, right one was "unknown"). 
 
 from __future__ import annotations
 
-from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
 
-#: a topic's camera id is the one this many of its first messages agree on
+#: a topic's learned camera id is settled once this many of its views carried it
 CAMERA_ID_VOTES = 3
 
 
@@ -114,27 +114,56 @@ class StampGuard:
         return out
 
 
-class CameraIdVote:
-    """Learns a topic's camera id from its first messages (CAMERA_ID_VOTES agreeing ones)."""
+@dataclass
+class Bound:
+    """What CameraIdBinding.offer decided: views to pass on now, in order; (view, id) dropped as another
+    camera's; (old id, new id) when the topic's id changed from what its first view said."""
+
+    passed: List[Any] = field(default_factory=list)
+    dropped: List[Tuple[Any, str]] = field(default_factory=list)
+    rebound: Optional[Tuple[str, str]] = None
+
+
+class CameraIdBinding:
+    """A topic's camera id, learned from its first messages (see the module docstring).
+
+    The first view's id is taken at once and its views pass, so a rig starts without delay. Until
+    CAMERA_ID_VOTES views have carried it, a view with another id is held; if the next view carries
+    that other id too, and the first id had only one view, the topic takes the new id and both held
+    and new pass (the first view was the foreign one); otherwise the held view is dropped. After
+    that, any other id is dropped.
+    """
 
     def __init__(self, votes: int = CAMERA_ID_VOTES):
         if votes < 1:
             raise ValueError(f"votes: got {votes}, expected >= 1")
         self.votes = votes
-        self._pending: List[Tuple[str, Any]] = []
+        self.camera_id: Optional[str] = None
+        self._agreed = 0
+        self._held: Optional[Tuple[str, Any]] = None
 
-    def offer(self, camera_id: str, item: Any) -> Optional[Tuple[str, List[Any], List[Tuple[str, Any]]]]:
-        """Hold (camera_id, item). Once an id has `votes` messages: (that id, its items in arrival
-        order, the (id, item) of the others); None while undecided."""
-        self._pending.append((camera_id, item))
-        tally = Counter(cid for cid, _ in self._pending)
-        winner, count = tally.most_common(1)[0]
-        if count >= self.votes:
-            pending, self._pending = self._pending, []
-            return winner, [i for cid, i in pending if cid == winner], [(cid, i) for cid, i in pending if cid != winner]
-        if len(self._pending) > 2 * self.votes - 2:  # no majority possible among these: forget the oldest
-            self._pending.pop(0)
-        return None
+    @property
+    def settled(self) -> bool:
+        return self._agreed >= self.votes
 
-    def pending(self) -> int:
-        return len(self._pending)
+    def offer(self, camera_id: str, item: Any) -> Bound:
+        out = Bound()
+        if self.camera_id is None or camera_id == self.camera_id:
+            self.camera_id = camera_id
+            self._agreed += 1
+            if self._held is not None:
+                out.dropped.append((self._held[1], self._held[0]))
+                self._held = None
+            out.passed.append(item)
+        elif self.settled:
+            out.dropped.append((item, camera_id))
+        elif self._held is not None and self._held[0] == camera_id and self._agreed < 2:
+            out.rebound = (self.camera_id, camera_id)
+            self.camera_id, self._agreed = camera_id, 2
+            out.passed += [self._held[1], item]
+            self._held = None
+        else:
+            if self._held is not None:
+                out.dropped.append((self._held[1], self._held[0]))
+            self._held = (camera_id, item)
+        return out

@@ -53,9 +53,10 @@ class FusionNode(Node):
         warn = ThrottledLog(self.get_logger().warning, period_s=5.0)
         self.core = FusionCore(FusionSettings.from_params(values), pipeline, self,
                                NodeStats(self.get_fully_qualified_name()), warn, pose_body=pose_body,
-                               vertex_region=region, parents=parents)
-        for topic in values["view_topics"]:
-            self.create_subscription(ViewEstimateMsg, topic, lambda msg, t=topic: self._on_view(t, msg), out_qos)
+                               vertex_region=region, parents=parents, live_queue=values["fusion_queue"])
+        for topic in values["view_topics"]:  # raw: sizes checked before decoding, no rmw noise for bad bytes
+            self.create_subscription(ViewEstimateMsg, topic, lambda data, t=topic: self._on_view(t, data), out_qos,
+                                     raw=True)
         self.create_timer(TICK_PERIOD_S, lambda: self.core.tick(self._now_ns()))
         self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
         self.get_logger().info(
@@ -65,13 +66,21 @@ class FusionNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_view(self, topic: str, msg: ViewEstimateMsg) -> None:
+    def _on_view(self, topic: str, data: bytes) -> None:
+        """One serialized ViewEstimate: size first, then decoded here (rosbags' CDR reader), then the core."""
+        now_ns = self._now_ns()
+        if not self.core.accept_size(topic, len(data)):
+            return
         try:
-            view = convert.view_from_msg(msg)
+            view = convert.view_from_cdr(data, f"'{topic}': ")
         except InvalidInput as exc:
             self.core.reject(topic, exc)
             return
-        self.core.on_view(topic, view, self._now_ns())
+        self.core.on_view(topic, view, now_ns)
+
+    def destroy_node(self) -> None:
+        self.core.close()  # the fusion worker finishes the set it is on
+        super().destroy_node()
 
     # FusionSink: the core's outputs, published as serialised CDR
     def fused_body(self, body: FusedBody) -> None:
