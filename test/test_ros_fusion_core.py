@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import threading
 from typing import List
 
 import numpy as np
@@ -56,7 +57,7 @@ class BatchingFakePipeline(FakePipeline):
         return [self.fuse(*s) for s in sets]
 
 
-def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, **overrides):
+def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, live_queue=None, **overrides):
     values = {spec.name: spec.default for spec in FUSION_PARAMS}
     values.update({"view_topics": TOPICS, "min_views": 2})
     values.update(overrides)
@@ -67,7 +68,7 @@ def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, **
     sink = Sink()
     core = FusionCore(settings, pipeline, sink, NodeStats("fusion_node"), lambda k, m: warnings.append((k, m)),
                       pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
-                      emit_clock=emit_clock, fusion_workers=fusion_workers)
+                      emit_clock=emit_clock, fusion_workers=fusion_workers, live_queue=live_queue)
     return core, sink, pipeline, warnings
 
 
@@ -325,3 +326,48 @@ def test_sim_time_going_back_starts_over_once():
     _, output, _ = core.report(3 * S)
     assert output.values["time_jumps"] == "1" and len(sink.bodies) >= 58
     assert "clock went back" in output.values["last_time_jump"] or "stamps on" in output.values["last_time_jump"]
+
+
+class BlockingPipeline(FakePipeline):
+    """FakePipeline whose fuse waits for `release` (a fusion slower than the views, for as long as the test says)."""
+
+    def __init__(self):
+        super().__init__()
+        self.release = threading.Event()
+        self.started = threading.Event()
+
+    def fuse(self, views, reference_camera_id, stamp_ns):
+        self.started.set()
+        assert self.release.wait(10), "the test never released the fusion"
+        return super().fuse(views, reference_camera_id, stamp_ns)
+
+
+def test_live_fusion_sheds_the_oldest_sets_and_leaves_no_backlog():
+    """Fusion stalls while 20 sets complete: the 3 newest go out (and the one being fused), the others are
+    dropped as overload; afterwards every set goes out again."""
+    pipe = BlockingPipeline()
+    core, sink, _, warnings = make_core(pipeline=pipe, live_queue=3)
+    rows = feed_frames(core, 20)
+    assert pipe.started.wait(10)
+    pipe.release.set()
+    assert core.drain()
+    # out go the set the worker was on when it stalled (which one is a matter of thread timing) and the 3 newest
+    stamps = [b.stamp_ns for b in sink.bodies]
+    assert stamps[-3:] == [rows[k]["cam0"] for k in (17, 18, 19)] and len(stamps) in (3, 4)
+    _, _, drops = core.report(3 * S)
+    assert int(drops.values["drops.overload"]) == 20 - len(stamps) and any(k == "overload" for k, _ in warnings)
+    for k in range(10):  # a fusion that keeps up: nothing more is dropped
+        now = 5 * S + k * 33_333_333
+        for c, cam in enumerate(CAMS):
+            core.on_view(TOPICS[c], fake_view(cam, now), now + MS)
+        assert core.drain()
+    assert len(sink.bodies) == len(stamps) + 10
+    assert drops.values["drops.overload"] == core.report(6 * S)[2].values["drops.overload"]
+    core.close()
+
+
+def test_oversized_views_are_dropped_before_decoding():
+    core, _, _, _ = make_core(max_message_size=2048)
+    assert core.accept_size(TOPICS[0], 2048) and not core.accept_size(TOPICS[0], 2049)
+    _, _, drops = core.report(S)
+    assert drops.values["drops.oversized"] == "1"

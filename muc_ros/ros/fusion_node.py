@@ -72,7 +72,7 @@ class FusionNode(Node):
         if not self.core.accept_size(topic, len(data)):
             return
         try:
-            view = convert.view_from_cdr(data, f"'{topic}': ")
+            view = convert.view_from_cdr(data)
         except InvalidInput as exc:
             self.core.reject(topic, exc)
             return
