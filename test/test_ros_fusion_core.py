@@ -343,7 +343,7 @@ class BlockingPipeline(FakePipeline):
 
 
 def test_live_fusion_sheds_the_oldest_sets_and_leaves_no_backlog():
-    """Fusion stalls while 20 sets complete: the 3 newest go out (and the one being fused), the others are
+    """Fusion stalls while 20 sets complete (fusion_queue 3): the 3 newest go out (and the one being fused), the others are
     dropped as overload; afterwards every set goes out again."""
     pipe = BlockingPipeline()
     core, sink, _, warnings = make_core(pipeline=pipe, live_queue=3)

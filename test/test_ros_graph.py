@@ -45,13 +45,14 @@ def start_fusion_and_recorder(g: ProcessGroup, env: dict, tag: str = "", **overr
             env)
 
 
-def start_cameras(g: ProcessGroup, env: dict, seconds: float) -> float:
-    """Start the 4 camera probes, wait until each sees the fusion node, then start them together."""
+def start_cameras(g: ProcessGroup, env: dict, seconds: float, extra=lambda cam: []) -> float:
+    """Start the 4 camera probes (extra(cam): more probe arguments), wait until each sees the fusion node,
+    then start them together."""
     go = g.folder / "go"
     for i, cam in enumerate(CAMS):
         g.start(cam, [PY, "-m", "muc_ros.ros.probe", "views", "--camera", cam, "--seconds", str(seconds),
                       "--jitter-ms", "3", "--seed", str(i), "--start-file", str(go),
-                      "--log", str(g.folder / f"{cam}.jsonl")], env)
+                      "--log", str(g.folder / f"{cam}.jsonl"), *extra(cam)], env)
     for cam in CAMS:
         g.wait_for(cam, f"{cam} ready", 60)
     start_at = time.time() + 0.5

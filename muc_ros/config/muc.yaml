@@ -72,7 +72,9 @@
                                 #   is dropped, a confirmed jump back (bag loop, seek) starts over
     # load shedding
     max_message_size: 4194304   # bytes; larger views are dropped before decoding (drops.oversized)
-    fusion_queue: 3             # completed sets waiting for fusion; beyond, the oldest is dropped
+    max_queue_delay: 0.5        # seconds; views that waited longer in the subscription queue are
+                                #   dropped undecoded (drops.stale): a backlog is worked off at once
+    fusion_queue: 10            # completed sets waiting for fusion; beyond, the oldest is dropped
                                 #   (drops.overload): a burst leaves no backlog
     # fusion
     encoder: simulated          # encoder backend of the views: simulated | smplerx | landmarks; picks

@@ -57,6 +57,7 @@ class FusionSettings:
     max_future_ns: int
     max_stamp_jump_ns: int
     max_message_bytes: int
+    max_queue_delay_ns: int
     mesh_period_ns: Optional[int]  # None = no mesh output
     marker_period_ns: Optional[int]
     marker_face_stride: int
@@ -78,7 +79,7 @@ class FusionSettings:
                    max_wait_ns=int(p["max_wait"] * NS_PER_S), min_period_ns=int(p["min_period"] * NS_PER_S),
                    max_future_ns=int(p["max_future"] * NS_PER_S),
                    max_stamp_jump_ns=int(p["max_stamp_jump"] * NS_PER_S), max_message_bytes=p["max_message_size"],
-                   mesh_period_ns=period(p["mesh_rate"]),
+                   max_queue_delay_ns=int(p["max_queue_delay"] * NS_PER_S), mesh_period_ns=period(p["mesh_rate"]),
                    marker_period_ns=period(p["marker_rate"]), marker_face_stride=p["marker_face_stride"],
                    smoothing=smoothing)
 
@@ -189,6 +190,15 @@ class FusionCore:
         first = self.settings.view_topics[0]
         return self.settings.reference_camera or self._camera_of_topic.get(first) or \
             getattr(self._bindings.get(first), "camera_id", None) or ""
+
+    def accept_fresh(self, topic: str, waited_ns: int) -> bool:
+        """A view that waited waited_ns in the subscription queue before it was taken: False (counted as
+        stale, not decoded) beyond max_queue_delay, so a backlog is worked off at the cost of taking it."""
+        if waited_ns <= self.settings.max_queue_delay_ns:
+            return True
+        return self.reject(topic, InvalidInput(f"waited {waited_ns / 1e6:.0f} ms in the subscription queue "
+                                               f"(max_queue_delay {self.settings.max_queue_delay_ns / 1e9:g} s)",
+                                               "stale"))
 
     def accept_size(self, topic: str, num_bytes: int) -> bool:
         """A serialized view of num_bytes on `topic`, before it is decoded: False (counted as

@@ -117,7 +117,10 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
     ParamSpec("max_message_size", 4 * 1024 * 1024, "views larger than this many bytes (serialized) are dropped on "
               "arrival, before any decoding (drops.oversized); a ViewEstimate with SMPLer-X tokens takes ~100 kB",
               check=lambda v: isinstance(v, int) and v >= 1024, allowed="an integer >= 1024 (bytes)"),
-    ParamSpec("fusion_queue", 3, "completed sets that may wait for the fusion network, which runs beside the "
+    ParamSpec("max_queue_delay", 0.5, "views that waited longer than this in the subscription queue (from their "
+              "reception by DDS to being taken) are dropped undecoded (drops.stale), so after a burst or a stall the "
+              "node catches up at once, seconds", check=_positive, allowed="a number > 0 (seconds)"),
+    ParamSpec("fusion_queue", 10, "completed sets that may wait for the fusion network, which runs beside the "
               "reception; when another set completes, the oldest waiting one is dropped (drops.overload), so a "
               "burst leaves no backlog", check=lambda v: isinstance(v, int) and v >= 1, allowed="an integer >= 1"),
     ParamSpec("encoder", "simulated", "encoder backend the views come from: picks the shipped fusion checkpoint "

@@ -10,6 +10,7 @@ the edge, outputs published as CDR bytes. See muc_ros/config/muc.yaml for every 
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any, Callable, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -55,8 +56,8 @@ class FusionNode(Node):
                                NodeStats(self.get_fully_qualified_name()), warn, pose_body=pose_body,
                                vertex_region=region, parents=parents, live_queue=values["fusion_queue"])
         for topic in values["view_topics"]:  # raw: sizes checked before decoding, no rmw noise for bad bytes
-            self.create_subscription(ViewEstimateMsg, topic, lambda data, t=topic: self._on_view(t, data), out_qos,
-                                     raw=True)
+            self.create_subscription(ViewEstimateMsg, topic, lambda data, info, t=topic: self._on_view(t, data, info),
+                                     out_qos, raw=True)
         self.create_timer(TICK_PERIOD_S, lambda: self.core.tick(self._now_ns()))
         self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
         self.get_logger().info(
@@ -66,9 +67,13 @@ class FusionNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_view(self, topic: str, data: bytes) -> None:
-        """One serialized ViewEstimate: size first, then decoded here (rosbags' CDR reader), then the core."""
+    def _on_view(self, topic: str, data: bytes, info: dict) -> None:
+        """One serialized ViewEstimate: its wait in the queue and its size first, then decoded here
+        (rosbags' CDR reader), then the core. info: rmw message info (received_timestamp: system clock, ns)."""
         now_ns = self._now_ns()
+        received_ns = info.get("received_timestamp", 0)
+        if received_ns and not self.core.accept_fresh(topic, time.time_ns() - received_ns):
+            return
         if not self.core.accept_size(topic, len(data)):
             return
         try:

@@ -6,7 +6,8 @@ recorder of fused_body and /diagnostics. Each writes one JSON object per line (f
 
 views: waits until the fusion node subscribes (and for --start-file); frame k is due at
 start + k / rate (wall clock), its stamp is that time plus a uniform jitter of +-jitter_ms.
-Logged: stamp_ns, publish_ns.
+Load: --burst-at/--burst-seconds/--burst-factor publish that many frames per period for a while
+(a burst). Logged: stamp_ns, publish_ns, kind (frame, or burst for the extra ones).
 record: logged per FusedBody: stamp_ns, camera_ids, view_stamps_ns, receive_ns; per diagnostics
 status of the fusion node: its values. Both stop on SIGINT / SIGTERM.
 """
@@ -113,18 +114,26 @@ def run_views(args: argparse.Namespace, out: TextIO) -> None:
     rng = random.Random(args.seed)
     period_ns = int(1e9 / args.rate)
     params = SmplxParams(transl=np.array([0.0, 0.0, 3.0], np.float32))
-    for k in range(int(args.seconds * args.rate)):
-        due = start_ns + k * period_ns
-        delay = (due - time.time_ns()) / 1e9
-        if delay > 0:
-            time.sleep(delay)
-        stamp = due + int(rng.uniform(-args.jitter_ms, args.jitter_ms) * 1e6)
+    burst = (start_ns + int(args.burst_at * 1e9), start_ns + int((args.burst_at + args.burst_seconds) * 1e9))
+
+    def publish(stamp: int, kind: str) -> None:
         view = ViewEstimate(stamp_ns=stamp, camera_id=args.camera, frame_id=f"{args.camera}_optical_frame",
                             params=params, encoder_name="probe")
         payload = convert.to_cdr(view)
         publish_ns = time.time_ns()
         pub.publish(payload)
-        _log(out, stamp_ns=stamp, publish_ns=publish_ns)
+        _log(out, stamp_ns=stamp, publish_ns=publish_ns, kind=kind)
+
+    for k in range(int(args.seconds * args.rate)):
+        due = start_ns + k * period_ns
+        bursting = args.burst_factor > 1 and burst[0] <= due < burst[1]
+        for j in range(args.burst_factor if bursting else 1):
+            sub_due = due + j * period_ns // args.burst_factor
+            delay = (sub_due - time.time_ns()) / 1e9
+            if delay > 0:
+                time.sleep(delay)
+            jitter = int(rng.uniform(-args.jitter_ms, args.jitter_ms) * 1e6) // (args.burst_factor if bursting else 1)
+            publish(sub_due + jitter, "burst" if j else "frame")
     pub.wait_for_all_acked(Duration(seconds=2))  # deliver the last views before the writer goes away
     node.destroy_node()
 
@@ -173,6 +182,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     v.add_argument("--start-file", default="", help="wait for this file, then start at the wall-clock time it "
                    "holds (seconds since the epoch): cameras started together stay in step")
     v.add_argument("--wait-for-subscriber", type=float, default=20.0, help="seconds (default: %(default)s)")
+    v.add_argument("--burst-at", type=float, default=0.0, help="seconds after the start a burst begins")
+    v.add_argument("--burst-seconds", type=float, default=0.0, help="how long the burst lasts")
+    v.add_argument("--burst-factor", type=int, default=1, help="frames per period during the burst (default 1: none)")
     r = sub.add_parser("record", help="record fused_body and the fusion node's /diagnostics")
     r.add_argument("--topic", default="fused_body")
     r.add_argument("--node", default="/fusion_node", help="hardware_id of the diagnostics to keep (the node's "

@@ -1,10 +1,12 @@
 """Test process: publish damaged and oversized serialized ViewEstimates, then good ones, on cam0/view_estimate.
 
     python raw_views.py --bad 3 --good 30 --big-bytes 200000
+    python raw_views.py --bad 0 --good 0 --big-bytes 50000000 --big-every 1 --big-seconds 15
 
 Per round (--bad rounds): a view cut in half, one whose task_tokens length says 0x7FFFFFF0, one whose
 body_pose holds 62 floats, and one valid view of --big-bytes (tokens). Then --good valid views at 10 Hz
-stamped with the wall clock. Prints "raw views done" and exits.
+stamped with the wall clock. With --big-every: a valid view of --big-bytes every that many seconds for
+--big-seconds (serialized once; a publisher of depth 1). Prints "raw views done" and exits.
 """
 
 import argparse
@@ -44,6 +46,8 @@ def main() -> int:
     parser.add_argument("--bad", type=int, default=3)
     parser.add_argument("--good", type=int, default=30)
     parser.add_argument("--big-bytes", type=int, default=200_000)
+    parser.add_argument("--big-every", type=float, default=0.0)
+    parser.add_argument("--big-seconds", type=float, default=0.0)
     args = parser.parse_args()
     rclpy.init()
     node = rclpy.create_node("raw_views")
@@ -58,6 +62,14 @@ def main() -> int:
     for _ in range(args.good):
         pub.publish(view_bytes(time.time_ns()))
         time.sleep(0.1)
+    if args.big_every:
+        big_pub = node.create_publisher(ViewEstimateMsg, "cam0/view_estimate", QoSProfile(depth=1))
+        big = view_bytes(time.time_ns(), tokens=args.big_bytes // 4)
+        print(f"publishing {len(big)} bytes every {args.big_every} s", flush=True)
+        end = time.monotonic() + args.big_seconds
+        while time.monotonic() < end:
+            big_pub.publish(big)
+            time.sleep(args.big_every)
     pub.wait_for_all_acked(Duration(seconds=2))
     print("raw views done", flush=True)
     node.destroy_node()
