@@ -14,8 +14,11 @@ library leaves to the application, as `mcap doctor` does:
   summary offsets, metadata indexes, channels and schemas, statistics (counts per channel, times);
 - for a bag directory, the message counts of metadata.yaml against the files.
 
-Cost: one sequential read, one CRC32 pass and one decompression per chunk (about the work of
-reading the bag once); it runs before replay and play start, and on `bag info --verify`.
+Cost: one sequential read and one CRC32 pass over the file. A file with a data-section CRC (the
+project writes one; rosbag2 does not) is vouched for by it, so its chunks are decompressed only to
+locate damage once a check failed; otherwise every chunk is decompressed once and its own CRC
+checked (about the work of reading the bag once). It runs before replay and play start, and on
+`bag info --verify`.
 Any problem raises BagError naming the file and the byte offset where the data stops making sense.
 """
 
@@ -166,12 +169,28 @@ def _verify_file(path: Path) -> FileCheck:
     try:
         with open(path, "rb") as stream:
             summary = _Summary.read(stream, size, check)
-            _scan_data(stream, size, summary, check)
+            if not _has_data_crc(stream, summary):
+                _scan_data(stream, size, summary, check, inflate=True)
+                return check
+            try:  # the data-section CRC vouches for every byte: the chunks need not be decompressed
+                _scan_data(stream, size, summary, check, inflate=False)
+            except _Damage:  # find the damaged record with every check (a file may also just lack indexes)
+                check = FileCheck(path=path, size=size, crcs=check.crcs)
+                _scan_data(stream, size, summary, check, inflate=True)
     except _Damage as damage:
         raise BagError(f"{path}: damaged at byte {damage.offset} (file is {size} bytes): {damage.text}") from None
     except OSError as exc:
         raise BagError(f"{path}: cannot read: {exc}") from None
     return check
+
+
+def _has_data_crc(stream, summary: "_Summary") -> bool:
+    """Whether the data end record (just before the summary) carries a data-section CRC."""
+    if not summary.start or summary.start < len(MAGIC) + 13:
+        return False
+    stream.seek(summary.start - 13)
+    opcode, length, crc = struct.unpack("<BQI", stream.read(13))
+    return opcode == Opcode.DATA_END and length == 4 and crc != 0
 
 
 def _verify_sqlite(path: Path) -> FileCheck:
@@ -342,14 +361,17 @@ class _Tally:
 class _ChunkContent:
     """What one chunk holds: per channel the (log time, offset) of its messages."""
 
-    def __init__(self, at: int, chunk: Chunk, end: int, index: Optional[ChunkIndex]):
-        self.at, self.chunk, self.end, self.index = at, chunk, end, index
+    def __init__(self, at: int, chunk: Chunk, end: int, index: Optional[ChunkIndex], inflated: bool):
+        self.at, self.chunk, self.end, self.index, self.inflated = at, chunk, end, index, inflated
         self.messages: Dict[int, List[Tuple[int, int]]] = defaultdict(list)
         self.indexed: Dict[int, int] = {}  # channel id -> file offset of its message index record
 
 
-def _scan_data(stream, size: int, summary: _Summary, check: FileCheck) -> None:
-    """Stream the data section with the mcap StreamReader (CRCs validated) and check it record by record."""
+def _scan_data(stream, size: int, summary: _Summary, check: FileCheck, inflate: bool) -> None:
+    """Stream the data section with the mcap StreamReader (CRCs validated) and check it record by record.
+
+    inflate: decompress every chunk and check it (CRC, size, content against its message indexes);
+    without it, messages are counted from the message indexes (for files whose data CRC matches)."""
     stream.seek(0)
     reader = StreamReader(stream, emit_chunks=True, validate_crcs=True, record_size_limit=size)
     records = iter(reader.records)
@@ -382,11 +404,11 @@ def _scan_data(stream, size: int, summary: _Summary, check: FileCheck) -> None:
             _close_chunk(current)
             current = None
         if isinstance(record, Chunk):
-            current = _read_chunk(at, record, stream.tell(), summary, channels, schemas, tally)
+            current = _read_chunk(at, record, stream.tell(), summary, channels, schemas, tally, inflate)
             check.chunks += 1
             check.crcs += record.uncompressed_crc != 0
         elif isinstance(record, MessageIndex):
-            _check_message_index(at, record, current)
+            _check_message_index(at, record, current, tally)
         elif isinstance(record, Channel):
             channels[record.id] = record
         elif isinstance(record, Schema):
@@ -412,11 +434,12 @@ def _scan_data(stream, size: int, summary: _Summary, check: FileCheck) -> None:
         _close_chunk(current)
     _check_summary(summary, channels, schemas, tally, check, metadata_seen)
     check.messages = sum(tally.counts.values())
-    check.topic_counts = Counter({channels[c].topic: n for c, n in tally.counts.items()})
+    topics = {**{c: ch.topic for c, ch in summary.channels.items()}, **{c: ch.topic for c, ch in channels.items()}}
+    check.topic_counts = Counter({topics.get(c, f"channel {c}"): n for c, n in tally.counts.items()})
 
 
 def _read_chunk(at: int, chunk: Chunk, end: int, summary: _Summary, channels: Dict[int, Channel],
-                schemas: Dict[int, Schema], tally: _Tally) -> _ChunkContent:
+                schemas: Dict[int, Schema], tally: _Tally, inflate: bool) -> _ChunkContent:
     index = summary.chunk_indexes.get(at)
     if summary.chunk_indexes and index is None:
         raise _Damage(at, "chunk missing from the summary's chunk indexes")
@@ -429,6 +452,9 @@ def _read_chunk(at: int, chunk: Chunk, end: int, summary: _Summary, channels: Di
                                        ("message end time", index.message_end_time, chunk.message_end_time)):
             if expected != actual:
                 raise _Damage(at, f"chunk {name} {actual!r}, its chunk index says {expected!r}")
+    content = _ChunkContent(at, chunk, end, index, inflated=inflate)
+    if not inflate:
+        return content
     try:
         data_stream, data_size = get_chunk_data_stream(chunk, validate_crc=True)
     except CRCValidationError as exc:
@@ -438,7 +464,6 @@ def _read_chunk(at: int, chunk: Chunk, end: int, summary: _Summary, channels: Di
     if data_size != chunk.uncompressed_size:
         raise _Damage(at, f"chunk holds {data_size} bytes uncompressed, its header says {chunk.uncompressed_size}")
     data = data_stream.read(data_size) if data_size else b""
-    content = _ChunkContent(at, chunk, end, index)
     low, high = None, None
     for inner_at, opcode, body in _records(data, 0):
         where = f"record at byte {inner_at} of the chunk's data"
@@ -463,13 +488,19 @@ def _read_chunk(at: int, chunk: Chunk, end: int, summary: _Summary, channels: Di
     return content
 
 
-def _check_message_index(at: int, record: MessageIndex, chunk: Optional[_ChunkContent]) -> None:
+def _check_message_index(at: int, record: MessageIndex, chunk: Optional[_ChunkContent], tally: _Tally) -> None:
     if chunk is None:
         raise _Damage(at, "message index record that follows no chunk")
     if chunk.index is not None and chunk.index.message_index_offsets.get(record.channel_id) != at:
         raise _Damage(at, f"message index of channel {record.channel_id} is not where the chunk index says "
                           f"({chunk.index.message_index_offsets.get(record.channel_id)})")
-    if sorted(record.records) != sorted(chunk.messages.get(record.channel_id, [])):
+    if not chunk.inflated:  # its entries stand for the chunk's messages
+        for log_time, offset in record.records:
+            if offset >= chunk.chunk.uncompressed_size or not chunk.chunk.message_start_time <= log_time <= \
+                    chunk.chunk.message_end_time:
+                raise _Damage(at, f"message index of channel {record.channel_id} points outside its chunk")
+            tally.add(record.channel_id, log_time)
+    elif sorted(record.records) != sorted(chunk.messages.get(record.channel_id, [])):
         raise _Damage(at, f"message index of channel {record.channel_id} lists {len(record.records)} messages that do "
                           f"not match the {len(chunk.messages.get(record.channel_id, []))} the chunk at byte "
                           f"{chunk.at} holds (log times or offsets differ)")
@@ -478,8 +509,8 @@ def _check_message_index(at: int, record: MessageIndex, chunk: Optional[_ChunkCo
 
 def _close_chunk(chunk: _ChunkContent) -> None:
     """After a chunk's message indexes: every channel in it indexed, when the file indexes at all."""
-    if not chunk.indexed and (chunk.index is None or not chunk.index.message_index_offsets):
-        return  # a file written without message indexes
+    if not chunk.inflated or (not chunk.indexed and (chunk.index is None or not chunk.index.message_index_offsets)):
+        return  # content unknown (not inflated), or a file written without message indexes
     missing = sorted(set(chunk.messages) - set(chunk.indexed))
     if missing:
         raise _Damage(chunk.end, f"the chunk at byte {chunk.at} has messages on channel(s) {missing} without a "
