@@ -1,7 +1,8 @@
 """The live fusion node under load, across real processes (slow: soaks and load scenarios).
 
-Latency of a fused body: its arrival at the recorder minus the publish time of the newest of its
-views (one host clock). Every claim is a ratio against the clean phase of the same run.
+The node runs with its own queue and load-shedding defaults (not the deep queues of the other graph
+tests). Latency of a fused body: its arrival at the recorder minus the publish time of the newest of
+its views (one host clock). Every claim is a ratio against the clean phase of the same run.
 """
 
 from __future__ import annotations
@@ -15,10 +16,13 @@ import numpy as np
 import pytest
 from test_ros_graph import CAMS, start_cameras, start_fusion_and_recorder
 
+from muc_ros.core.params import FUSION_PARAMS
 from muc_ros.ros.probe import ProcessGroup, read_jsonl
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 S = 1_000_000_000
+NODE_DEFAULTS = {s.name: s.default for s in FUSION_PARAMS if s.name in ("qos.depth", "queue_size", "max_queue_delay",
+                                                                        "fusion_queue")}
 
 
 def _run(tmp: Path, env: dict, seconds: float, extra=lambda cam: [], sample_rss_at: Tuple[float, ...] = (),
@@ -28,7 +32,7 @@ def _run(tmp: Path, env: dict, seconds: float, extra=lambda cam: [], sample_rss_
     sample_rss_at seconds)."""
     rss: List[int] = []
     with ProcessGroup(tmp) as g:
-        start_fusion_and_recorder(g, env, **overrides)
+        start_fusion_and_recorder(g, env, **{**NODE_DEFAULTS, **overrides})
         g.wait_for("fusion", "fusing 4 views", 60)
         g.wait_for("recorder", "recorder up", 30)
         start_at = start_cameras(g, env, seconds, extra)

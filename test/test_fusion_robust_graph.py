@@ -31,7 +31,7 @@ def _last_status(records, name: str) -> dict:
 def test_undecodable_and_oversized_views_are_counted_and_warned_without_rmw_noise(tmp_path, ros_domain_env):
     with ProcessGroup(tmp_path) as g:
         start_fusion_and_recorder(g, ros_domain_env, view_topics=["cam0/view_estimate"], min_views=1,
-                                  max_message_size=65536)
+                                  max_message_size=65536)  # no stale drops: FUSION's max_queue_delay
         g.wait_for("fusion", "fusing 1 views", 60)
         g.wait_for("recorder", "recorder up", 30)
         g.start("raw", [PY, str(PROCS / "raw_views.py"), "--bad", "3", "--good", "30", "--big-bytes", "200000"],

@@ -26,8 +26,8 @@ CAMS = ["cam0", "cam1", "cam2", "cam3"]
 FUSION = {
     "view_topics": [f"{c}/view_estimate" for c in CAMS], "min_views": 2, "slop": 0.02, "max_wait": 0.1,
     "min_period": 0.02, "fusion_mode": "average", "mesh_rate": 0.0, "marker_rate": 0.0, "diagnostics_period": 0.5,
-    # deep queues: a process stalled for a moment on this 2-core machine must not lose views
-    "qos.depth": 100, "queue_size": 100,
+    # deep queues, no load shedding: a process stalled for a moment on this 2-core machine must not lose views
+    "qos.depth": 100, "queue_size": 100, "max_queue_delay": 30.0, "fusion_queue": 100,
 }
 PY = sys.executable
 
@@ -159,7 +159,8 @@ def test_encoder_node_pairs_images_with_ground_truth_and_survives_bad_input(tmp_
     assert [v["stamp_ns"] for v in views] == [start + k * 100_000_000 for k in range(1, frames + 1)]
     assert all(v["frame_id"] == "cam0_optical_frame" and v["camera_id"] == "cam0" for v in views)
     log = g.output("encoder")
-    assert "yuv422" in log and "NaN" in log  # both bad messages were reported, and the node kept going
+    assert "yuv422" in log and "NaN" in log  # the bad messages were reported, and the node kept going
+    assert "do not decode as a sensor_msgs/msg/Image" in log and "sequence size exceeds" not in log
 
 
 def test_bringup_starts_every_node_and_stops_cleanly_on_sigterm(tmp_path, ros_domain_env):

@@ -105,15 +105,20 @@ def view_to_msg(view: ViewEstimate):
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
 
 
-def view_from_cdr(data: bytes | memoryview, where: str = "") -> ViewEstimate:
-    """Serialized ViewEstimate bytes -> ViewEstimate, validated; InvalidInput 'undecodable' for bytes that
-    are no ViewEstimate (cut short, a sequence length past the end, ...), naming `where` and the size."""
+def from_cdr(data: bytes | memoryview, msgtype: str, where: str = ""):
+    """Serialized CDR bytes -> message object of the muc type store (the fields rclpy's have);
+    InvalidInput 'undecodable' for bytes that are no `msgtype` (cut short, a sequence length past the
+    end, ...), naming `where` and the size."""
     try:
-        msg = muc_typestore().deserialize_cdr(data, VIEW_TYPE)
+        return muc_typestore().deserialize_cdr(data, msgtype)
     except Exception as exc:  # noqa: BLE001 -- any failure to parse untrusted bytes is the sender's
-        raise InvalidInput(f"{where}{len(data)} bytes do not decode as a {VIEW_TYPE}: {type(exc).__name__}: {exc}",
+        raise InvalidInput(f"{where}{len(data)} bytes do not decode as a {msgtype}: {type(exc).__name__}: {exc}",
                            "undecodable") from None
-    return view_from_msg(msg)
+
+
+def view_from_cdr(data: bytes | memoryview, where: str = "") -> ViewEstimate:
+    """Serialized ViewEstimate bytes -> ViewEstimate, validated (InvalidInput, see from_cdr)."""
+    return view_from_msg(from_cdr(data, VIEW_TYPE, where))
 
 
 def view_from_msg(msg) -> ViewEstimate:

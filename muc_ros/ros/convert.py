@@ -19,6 +19,7 @@ from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ViewEst
 # reading rclpy messages (validated; raise InvalidInput naming the field)
 view_from_msg = bag_convert.view_from_msg
 view_from_cdr = bag_convert.view_from_cdr
+from_cdr = bag_convert.from_cdr
 fused_from_msg = bag_convert.fused_from_msg
 mesh_from_msg = bag_convert.mesh_from_msg
 ground_truth_from_msg = bag_convert.ground_truth_from_msg

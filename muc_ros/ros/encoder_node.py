@@ -82,9 +82,10 @@ class EncoderNode(Node):
         out_qos = qos(values, "qos")
         self._pub = self.create_publisher(ViewEstimateMsg, "view_estimate", out_qos)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Image, "image", self._on_image, qos(values, "image_qos"))
+        # raw: decoded here, so bytes that are no message are counted (drops.undecodable), without rmw noise
+        self.create_subscription(Image, "image", self._on_image, qos(values, "image_qos"), raw=True)
         if self.core.needs_ground_truth:
-            self.create_subscription(BodyGroundTruthMsg, "ground_truth", self._on_ground_truth, out_qos)
+            self.create_subscription(BodyGroundTruthMsg, "ground_truth", self._on_ground_truth, out_qos, raw=True)
         if self._boxes is not None:
             self.create_subscription(PolygonStamped, "person_box", self._on_box, QoSProfile(depth=10))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
@@ -97,8 +98,9 @@ class EncoderNode(Node):
         for view in views:
             self._pub.publish(convert.to_cdr(view))
 
-    def _on_image(self, msg: Image) -> None:
+    def _on_image(self, data: bytes) -> None:
         try:
+            msg = convert.from_cdr(data, "sensor_msgs/msg/Image")
             pixels = convert.image_from_msg(msg)
         except InvalidInput as exc:
             self.core.reject("image", exc)
@@ -106,9 +108,9 @@ class EncoderNode(Node):
         self._publish(self.core.on_image(convert.stamp_to_ns(msg.header.stamp), msg.header.frame_id, pixels,
                                          self._now_ns()))
 
-    def _on_ground_truth(self, msg: BodyGroundTruthMsg) -> None:
+    def _on_ground_truth(self, data: bytes) -> None:
         try:
-            truth = convert.ground_truth_from_msg(msg)
+            truth = convert.ground_truth_from_msg(convert.from_cdr(data, "muc_msgs/msg/BodyGroundTruth"))
         except InvalidInput as exc:
             self.core.reject("ground_truth", exc)
             return

@@ -68,13 +68,13 @@ class FusionNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _on_view(self, topic: str, data: bytes, info: dict) -> None:
-        """One serialized ViewEstimate: its wait in the queue and its size first, then decoded here
+        """One serialized ViewEstimate: its size and its wait in the queue first, then decoded here
         (rosbags' CDR reader), then the core. info: rmw message info (received_timestamp: system clock, ns)."""
         now_ns = self._now_ns()
+        if not self.core.accept_size(topic, len(data)):
+            return
         received_ns = info.get("received_timestamp", 0)
         if received_ns and not self.core.accept_fresh(topic, time.time_ns() - received_ns):
-            return
-        if not self.core.accept_size(topic, len(data)):
             return
         try:
             view = convert.view_from_cdr(data)

@@ -2,8 +2,8 @@
 
     python ros_image_source.py LOG FRAMES    (JSON lines: one per ViewEstimate received)
 
-Before the good frames it sends bad ones the encoder must drop: an unsupported encoding and a
-ground truth with NaN in it.
+Before the good frames it sends bad ones the encoder must drop: an unsupported encoding, an image
+cut in half (bytes that do not decode) and a ground truth with NaN in it.
 """
 
 import json
@@ -48,6 +48,7 @@ def main() -> None:
     bad_msg = deserialize_message(bad, Image)
     bad_msg.encoding = "yuv422"
     pub_image.publish(bad_msg)
+    pub_image.publish(bad[:len(bad) // 2])
     nan_truth = convert.to_rclpy(truth(START_NS), BodyGroundTruthMsg)
     nan_truth.world_params.body_pose[0] = float("nan")
     pub_truth.publish(nan_truth)
