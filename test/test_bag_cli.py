@@ -90,3 +90,11 @@ def test_info_errors_name_the_file(tmp_path, capsys):
     assert "cut.mcap: damaged at byte 0" in err and "truncated" in err
     assert main(["bag", "info", str(tmp_path / "nothing")]) == 1
     assert "nothing: no such file or directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("plugin", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
+def test_verify_accepts_bags_rosbags_wrote(tmp_path, plugin, capsys):
+    """Another writer's files (rosbags' own MCAP writer, sqlite3) pass every check of `info --verify`."""
+    _rosbags_bag(tmp_path / "rb", plugin)
+    assert main(["bag", "info", "--verify", str(tmp_path / "rb")]) == 0
+    assert "10 messages" in capsys.readouterr().out
