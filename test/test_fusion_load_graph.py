@@ -83,16 +83,17 @@ def test_soak_clean_4_cameras_at_30_hz_for_240_s(tmp_path, ros_domain_env):
 
 def test_50_mb_views_once_a_second_are_dropped_undecoded_and_leave_nothing_behind(tmp_path, ros_domain_env):
     """From 5 s to 15 s another process publishes a 50 MB view on cam0's topic every second: each one that
-    reaches the node is dropped undecoded (oversized), the node keeps no copy (RSS), and from 1 s after
-    the flow the regular sets are fused as before it. (While it flows, DDS itself carries 50 MB/s: what
-    that costs the other sets depends on the machine; it is printed, not asserted.)"""
+    reaches the node is dropped undecoded (oversized), the node's memory stops growing once DDS has sized
+    its sample pool for them (RSS after 5 of them vs at the end), and from 1 s after the flow the regular
+    sets are fused as before it. (While it flows, DDS itself carries 50 MB/s: what that costs the other
+    sets depends on the machine; it is printed, not asserted.)"""
     def big_views(g: ProcessGroup, start_at: float) -> None:
         time.sleep(max(0.0, start_at + 5.0 - time.time()))
         g.start("big", [sys.executable, str(Path(__file__).parent / "procs" / "raw_views.py"), "--bad", "0",
                         "--good", "0", "--big-bytes", "50000000", "--big-every", "1", "--big-seconds", "10"], env)
 
     env = ros_domain_env
-    start_ns, bodies, logs, rss = _run(tmp_path, env, 25.0, during=big_views, sample_rss_at=(4.5, 24.0))
+    start_ns, bodies, logs, rss = _run(tmp_path, env, 25.0, during=big_views, sample_rss_at=(4.5, 10.5, 24.0))
     drops = [r for r in read_jsonl(tmp_path / "bodies.jsonl") if r.get("diagnostics") == "/fusion_node: drops"]
     oversized = int(drops[-1]["values"].get("drops.oversized", 0))
     fused = {b["stamp_ns"] for b in bodies}
@@ -108,9 +109,9 @@ def test_50_mb_views_once_a_second_are_dropped_undecoded_and_leave_nothing_behin
 
     print(f"50 MB views: {oversized} reached the node, dropped undecoded; regular sets fused {100 * share(1, 5):.1f} % "
           f"before, {100 * share(5.5, 15):.1f} % during, {100 * share(16, 25):.1f} % after; latency p95 "
-          f"{p95(1, 5):.1f} / {p95(5.5, 15):.1f} / {p95(16, 25):.1f} ms; RSS {rss[0]} -> {rss[1]} kB")
+          f"{p95(1, 5):.1f} / {p95(5.5, 15):.1f} / {p95(16, 25):.1f} ms; RSS {rss[0]} / {rss[1]} / {rss[2]} kB")
     assert oversized >= 1, "no 50 MB view reached the node"
-    assert rss[1] <= 1.2 * rss[0] + 100_000, "the node kept big views"
+    assert rss[2] <= 1.05 * rss[1] + 20_000, "the node's memory kept growing with the big views"
     assert share(16, 25) >= 0.95 and p95(16, 25) <= 1.5 * p95(1, 5) + 20.0
 
 
