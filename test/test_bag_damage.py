@@ -232,3 +232,17 @@ def test_plain_info_checks_the_summary_and_says_it_read_only_that(tmp_path, inta
     with pytest.raises(BagError, match="chunk data fails its CRC"):
         with BagReader(damaged, verify=True):
             pass
+
+
+@pytest.mark.parametrize("case", ["magic only", "empty directory", "directory named x.mcap"])
+def test_files_that_are_no_bag_give_a_message_from_every_command(tmp_path, capsys, case):
+    path = tmp_path / ("x.mcap" if case != "empty directory" else "empty")
+    if case == "magic only":
+        path.write_bytes(b"\x89MCAP0\r\n")
+    else:
+        path.mkdir()
+    for argv in (["bag", "info", str(path)], ["bag", "info", "--verify", str(path)],
+                 ["replay", str(path), "--out", str(tmp_path / "out.mcap"), "--quiet"], ["bag", "play", str(path), "--quiet"]):
+        err = _refused(capsys, argv, path)
+        assert ("not a rosbag2 bag" in err) if case != "magic only" else ("truncated" in err), err
+    assert not (tmp_path / "out.mcap").exists()
