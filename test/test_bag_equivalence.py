@@ -25,7 +25,7 @@ def params(tmp_path) -> dict:
     """The same parameters for the live node and the replay: JRN + SRN with a seeded checkpoint.
 
     max_wait is generous so that a slow machine does not turn a late view into a partial set live
-    but not offline; the deep queues keep views that arrive while the node is busy.
+    but not offline; the deep queues, without load shedding, keep views that arrive while the node is busy.
     """
     import torch
 
@@ -35,7 +35,7 @@ def params(tmp_path) -> dict:
     checkpoint = tmp_path / "fusion.pt"
     save_checkpoint(str(checkpoint), MucFusion(ModelConfig()), {"note": "equivalence test"}, "done", 0)
     return {"fusion_mode": "jrn+srn", "fusion_checkpoint": str(checkpoint), "max_wait": 1.0, "qos.depth": 100,
-            "view_topics": [f"{c}/view_estimate" for c in CAMERAS]}
+            "max_queue_delay": 30.0, "fusion_queue": 100, "view_topics": [f"{c}/view_estimate" for c in CAMERAS]}
 
 
 def _ros_args(params: dict) -> list:
