@@ -50,26 +50,43 @@ if ! stamp_ok packages "$h"; then
   fi
   problems=$("$PY" -m pip check 2>&1 | grep -vE "$UNUSED_MEDIAPIPE_DEPS|^No broken requirements" || true)
   [ -z "$problems" ] || { echo "$problems"; false; }
-  rm -f "$STAMPS/msgs"   # message wheels reinstalled: their CMake exports need patching again
+  rm -f "$STAMPS/muc_msgs" "$STAMPS/tf2_msgs" "$STAMPS/hri_msgs"   # rebuilt against the reinstalled wheels
   stamp_set packages "$h"
 fi
 
 step "patch the message wheels' CMake exports to this interpreter"
 "$PY" scripts/patch_ros_cmake.py "$VENV"
 
-step "build and install muc_msgs into the venv"
-h=$(hash_of muc_msgs/CMakeLists.txt muc_msgs/package.xml muc_msgs/msg/*.msg)
-if ! stamp_ok msgs "$h" || ! "$PY" -c "import muc_msgs.msg" 2>/dev/null; then
+# build_interfaces NAME DIR: build the ament_cmake interface package in DIR and install it into the venv,
+# again only when its files changed or `import NAME.msg` fails
+build_interfaces() {
+  local name=$1 dir=$2 h
+  h=$(hash_of "$dir/CMakeLists.txt" "$dir/package.xml" "$dir"/msg/*.msg)
+  if stamp_ok "$name" "$h" && "$PY" -c "import $name.msg" 2>/dev/null; then return 0; fi
   export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
-  rm -rf build/muc_msgs; mkdir -p build
-  cmake -S muc_msgs -B build/muc_msgs -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
-        -DPython3_EXECUTABLE="$PY" -DCMAKE_INSTALL_PREFIX="$VENV" > build/muc_msgs.cmake.log 2>&1 \
-    || { tail -30 build/muc_msgs.cmake.log; false; }
-  cmake --build build/muc_msgs -j "$(nproc)" > build/muc_msgs.build.log 2>&1 \
-    || { tail -30 build/muc_msgs.build.log; false; }
-  cmake --install build/muc_msgs > /dev/null
-  stamp_set msgs "$h"
-fi
+  rm -rf "build/$name"; mkdir -p build
+  cmake -S "$dir" -B "build/$name" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release \
+        -DPython3_EXECUTABLE="$PY" -DCMAKE_INSTALL_PREFIX="$VENV" > "build/$name.cmake.log" 2>&1 \
+    || { tail -30 "build/$name.cmake.log"; false; }
+  cmake --build "build/$name" -j "$(nproc)" > "build/$name.build.log" 2>&1 \
+    || { tail -30 "build/$name.build.log"; false; }
+  cmake --install "build/$name" > /dev/null
+  stamp_set "$name" "$h"
+}
+
+# tf2_msgs and hri_msgs have no PyPI wheels: where no real package is importable (a ROS install has
+# them), build the messages muc_ros publishes, with the real definitions (scripts/interfaces/README.md)
+for name in tf2_msgs hri_msgs; do
+  step "standard interfaces: $name"
+  if [ ! -f "$STAMPS/$name" ] && "$PY" -c "import $name.msg" 2>/dev/null; then
+    echo "[setup] $name is installed already: using it"
+  else
+    build_interfaces "$name" "scripts/interfaces/$name"
+  fi
+done
+
+step "build and install muc_msgs into the venv"
+build_interfaces muc_msgs muc_msgs
 
 step "install muc_ros (editable)"
 h=$(hash_of muc_ros/setup.py muc_ros/setup.cfg muc_ros/package.xml)
@@ -81,7 +98,7 @@ fi
 ln -sf ../lib/muc_ros/muc-ros "$VENV/bin/muc-ros"
 
 step "verify"
-"$PY" -c "import rclpy, muc_msgs.msg, muc_ros, cv2, torch; print('[setup] ok: rclpy, muc_msgs, muc_ros', muc_ros.__version__, '| torch', torch.__version__, '| cv2', cv2.__version__)"
+"$PY" -c "import rclpy, muc_msgs.msg, tf2_msgs.msg, hri_msgs.msg, muc_ros, cv2, torch; print('[setup] ok: rclpy, muc_msgs, tf2_msgs, hri_msgs, muc_ros', muc_ros.__version__, '| torch', torch.__version__, '| cv2', cv2.__version__)"
 if [ "$WITH_LANDMARKS" = 1 ]; then
   "$PY" -c "import cv2, numpy, mediapipe as mp; cv2.resize(numpy.zeros((8, 8, 3), numpy.uint8), (4, 4)); mp.solutions.pose.Pose(static_image_mode=True).close(); print('[setup] ok: mediapipe', mp.__version__, 'pose solution offline | cv2', cv2.__version__, 'from', cv2.__file__)"
 fi

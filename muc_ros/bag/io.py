@@ -26,6 +26,7 @@ from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys.store import Typestore
 
 from muc_ros import __version__
+from muc_ros.bag.errors import BagError
 from muc_ros.bag.typestore import UnknownMessageType, ensure_type, message_definition, muc_typestore
 from muc_ros.bag.zstd_level import ROSBAG2_ZSTD_LEVEL, compression_level
 
@@ -48,10 +49,6 @@ def make_qos(reliable: bool = True, transient_local: bool = False, depth: int = 
 
 
 DEFAULT_QOS = make_qos()
-
-
-class BagError(ValueError):
-    """A bag that cannot be read or written: the message names the file and the position."""
 
 
 @dataclass(frozen=True)

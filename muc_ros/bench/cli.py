@@ -15,9 +15,10 @@ import sys
 import time
 import traceback
 from datetime import datetime, timezone
-from typing import List, Sequence
+from typing import TYPE_CHECKING, List, Sequence
 
-from muc_ros.eval.timing import BenchRow
+if TYPE_CHECKING:  # numpy stays out of `muc-ros --help`
+    from muc_ros.eval.timing import BenchRow
 
 # area name -> module; the order is the order of the report
 AREAS = {

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from muc_ros.bag.io import BagError
+from muc_ros.bag.errors import BagError
 
 
 def run_info(args: argparse.Namespace) -> int:

@@ -16,8 +16,6 @@ import time
 from pathlib import Path
 from typing import Dict, List
 
-from muc_ros.bag import convert as C
-from muc_ros.bag.io import BagReader
 from muc_ros.cli.options import add_threads_option, set_threads
 from muc_ros.geometry.types import FUSION_MODES
 
@@ -86,6 +84,8 @@ def sheet_rows(rows: Dict[str, Dict[str, float]], cameras: int) -> Dict[str, Dic
 def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
                   errors: Dict[str, Dict[str, float]]) -> Path:
     """Contact sheet of the middle fused frame (see muc_ros.eval.contact_sheet)."""
+    from muc_ros.bag import convert as C
+    from muc_ros.bag.io import BagReader
     from muc_ros.eval.contact_sheet import CameraPanel, write_contact_sheet
 
     with BagReader(fused_bag) as reader:

@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any, Dict, List
 
-from muc_ros.bag.io import BagError
+from muc_ros.bag.errors import BagError
 from muc_ros.cli.options import add_threads_option, positive_int, set_threads
 
 

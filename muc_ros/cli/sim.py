@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Tuple
 
-from muc_ros.bag.io import BagError
+from muc_ros.bag.errors import BagError
 
 
 def image_size(text: str) -> Tuple[int, int]:
