@@ -14,7 +14,7 @@ from setuptools import find_packages, setup
 from setuptools.command.build_py import build_py
 
 PACKAGE = "muc_ros"
-HERE = os.path.dirname(os.path.abspath(__file__))
+HERE = os.path.dirname(os.path.realpath(__file__))  # colcon --symlink-install runs a link to this file
 # files of the ROS package that sit in the import package's folder but are not modules of it
 NOT_MODULES = ("setup",)
 
@@ -28,14 +28,17 @@ class BuildPyWithoutPackageFiles(build_py):
 
 
 def package_data_files() -> list:
-    """Install the resource marker, package.xml and config/ under share/ as ament expects."""
+    """resource marker, package.xml, config/ and launch/ under share/ as ament expects (paths relative to
+    this folder, where pip and colcon run setup.py)."""
     files = [
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ]
-    configs = sorted(glob.glob("muc_ros/config/*"))
-    if configs:
-        files.append((f"share/{PACKAGE}/config", configs))
+    for folder in ("config", "launch"):
+        found = sorted(os.path.relpath(p, HERE) for p in glob.glob(os.path.join(HERE, folder, "*"))
+                       if os.path.isfile(p))
+        if found:
+            files.append((f"share/{PACKAGE}/{folder}", found))
     return files
 
 
@@ -53,7 +56,7 @@ setup(
     package_dir={"": "src"},
     packages=find_packages(where="src"),
     package_data={PACKAGE: ["data/*", "data/**/*"]},
-    include_package_data=True,
+    include_package_data=False,  # package_data lists every file; True also warns that data/ is no package
     data_files=package_data_files(),
     cmdclass={"build_py": BuildPyWithoutPackageFiles},
     install_requires=["setuptools"],
@@ -62,7 +65,6 @@ setup(
     maintainer_email="muc-ros@example.org",
     description="SMPL-X body fusion from several uncalibrated cameras (MUC) for ROS 2",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "muc-ros = muc_ros.cli.main:main",

@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from muc_ros.core.params import ENCODER_PARAMS, FUSION_PARAMS, ParameterError, validate, validate_fusion
-from muc_ros.ros.bringup import ENCODER, FUSION, NodeEntry, read_layout
+from muc_ros.core.layout import ENCODER, FUSION, NodeEntry, read_layout
 
 CONFIG = Path(__file__).resolve().parents[1] / "muc_ros" / "config" / "muc.yaml"
 

@@ -42,18 +42,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def split_ros_args(argv: Sequence[str]) -> tuple:
+    """(the command's own arguments, ['--ros-args', ...] from the first --ros-args on, or [])."""
+    argv = list(argv)
+    if "--ros-args" not in argv:
+        return argv, []
+    i = argv.index("--ros-args")
+    return argv[:i], argv[i:]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(own)
     func: Callable[[argparse.Namespace], int] | None = getattr(args, "func", None)
     if func is None:
         parser.print_help()
         return 2
+    if ros_args:
+        if not getattr(args, "takes_ros_args", False):
+            parser.error(f"'muc-ros {args.command}' takes no --ros-args (run, bag play and bag record do)")
+        args.ros_args = ros_args
     try:
         return int(func(args) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return closed_pipe_exit()
+
+
+def closed_pipe_exit() -> int:
+    """The reader of our output went away (`muc-ros bag info X | head`): stop quietly, as coreutils do.
+
+    stdout is pointed at /dev/null so that the interpreter's flush at exit does not fail again."""
+    import os
+
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 128 + 13  # what a shell reports for a process ended by SIGPIPE
 
 
 if __name__ == "__main__":

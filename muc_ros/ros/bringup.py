@@ -1,81 +1,75 @@
-"""`muc-ros run --config muc_ros/config/muc.yaml`: bring up the encoder nodes and the fusion node.
+"""`muc-ros run`: bring up the encoder nodes and the fusion node of a parameter file.
 
-The config is an ordinary ROS 2 parameter file. Every entry named `/<namespace>/encoder_node`
-(no wildcard) starts one encoder node in that namespace; the `fusion_node` entry starts the fusion
-node. Wildcard entries (`/**/encoder_node`, `/**`) only supply shared parameters. The same file works
-with `ros2 run muc_ros <node> --ros-args -r __ns:=/cam0 --params-file muc_ros/config/muc.yaml`.
+The config is an ordinary ROS 2 parameter file (default: the installed share/muc_ros/config/muc.yaml).
+Every entry named `/<namespace>/encoder_node` (no wildcard) starts one encoder node in that
+namespace; the `fusion_node` entry starts the fusion node (muc_ros.core.layout). The same job as
+`ros2 launch muc_ros muc.launch.py`, and the same file works with
+`ros2 run muc_ros <node> --ros-args -r __ns:=/cam0 -r ground_truth:=/ground_truth --params-file muc.yaml`.
+
+Arguments after `--ros-args` go to every node (remaps, `-p use_sim_time:=true`, log levels), except
+`-r __ns:=/outer`, which puts the whole rig under /outer (/outer/cam0/encoder_node, ...), as the launch
+file's `namespace` argument does, instead of giving every node the same namespace.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
-from dataclasses import dataclass
+import tempfile
 from pathlib import Path
-from typing import List
+from typing import List, Optional, Sequence, Tuple
 
-import yaml
+from muc_ros.core.layout import (ENCODER, NodeEntry, ground_truth_remap, join_namespace, layout_of,
+                                 namespaced_params, read_params_file)
+from muc_ros.core.share import share_file
 
-ENCODER = "encoder_node"
-FUSION = "fusion_node"
-
-
-@dataclass(frozen=True)
-class NodeEntry:
-    kind: str       # ENCODER or FUSION
-    namespace: str  # "/" or "/cam0"
+DEFAULT_CONFIG = "config/muc.yaml"
 
 
-def read_layout(path: Path) -> List[NodeEntry]:
-    """The nodes a parameter file asks for, encoders first; raises ValueError on a bad file."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"config {path}: cannot read it ({exc})") from exc
-    if not isinstance(data, dict):
-        raise ValueError(f"config {path}: expected a ROS 2 parameter file (node name -> ros__parameters)")
-    nodes = []
-    for key, body in data.items():
-        if not isinstance(body, dict) or "ros__parameters" not in body:
-            raise ValueError(f"config {path}: entry '{key}' has no 'ros__parameters'")
-        name = str(key).strip("/")
-        namespace, _, node = name.rpartition("/")
-        if "*" in name or node not in (ENCODER, FUSION):
+def split_namespace(ros_args: Sequence[str]) -> Tuple[str, List[str]]:
+    """('/outer' from `-r __ns:=/outer`, or '', the other arguments unchanged)."""
+    outer, rest = "", []
+    tokens = list(ros_args)
+    i = 0
+    while i < len(tokens):
+        token = tokens[i]
+        if token in ("-r", "--remap") and i + 1 < len(tokens) and tokens[i + 1].startswith("__ns:="):
+            outer = tokens[i + 1].split(":=", 1)[1]
+            i += 2
             continue
-        nodes.append(NodeEntry(node, "/" + namespace))
-    if sum(n.kind == FUSION for n in nodes) != 1:
-        raise ValueError(f"config {path}: expected exactly one '{FUSION}' entry, found "
-                         f"{sum(n.kind == FUSION for n in nodes)}")
-    return sorted(nodes, key=lambda n: (n.kind != ENCODER, n.namespace))
+        rest.append(token)
+        i += 1
+    if rest == ["--ros-args"]:
+        rest = []
+    return outer, rest
 
 
-# The ground truth is one topic for the whole rig (muc-ros sim writes /ground_truth), not one per camera.
-GROUND_TRUTH_REMAP = ["-r", "ground_truth:=/ground_truth"]
+def node_args(config: Path, log_level: str, outer: str, user_args: Sequence[str]) -> List[str]:
+    """The ROS arguments every node gets: the rig's ground-truth remap, the file, the log level, the user's."""
+    return ["--ros-args", "-r", ground_truth_remap(outer), "--params-file", str(config), "--log-level", log_level,
+            *user_args]
 
 
-def ros_args(config: Path, entry: NodeEntry, log_level: str) -> List[str]:
-    return ["--ros-args", "-r", f"__ns:={entry.namespace}", *GROUND_TRUTH_REMAP, "--params-file", str(config),
-            "--log-level", log_level]
-
-
-def run_in_process(config: Path, layout: List[NodeEntry], log_level: str) -> int:
-    """All nodes in this process, each spun by a single-threaded executor on a thread of its own (ros.spin.run_nodes)."""
+def run_in_process(config: Path, layout: List[NodeEntry], outer: str, args: List[str]) -> int:
+    """All nodes in this process, an executor each (muc_ros.ros.spin.run_nodes)."""
     from muc_ros.ros.encoder_node import EncoderNode
     from muc_ros.ros.fusion_node import FusionNode
     from muc_ros.ros.spin import run_nodes
 
     def make_nodes():
-        return [(EncoderNode if e.kind == ENCODER else FusionNode)(namespace=e.namespace) for e in layout]
+        return [(EncoderNode if e.kind == ENCODER else FusionNode)(namespace=join_namespace(outer, e.namespace))
+                for e in layout]
 
-    return run_nodes(make_nodes, ["--ros-args", *GROUND_TRUTH_REMAP, "--params-file", str(config), "--log-level",
-                                  log_level], "muc-ros run")
+    return run_nodes(make_nodes, args, "muc-ros run")
 
 
-def run_processes(config: Path, layout: List[NodeEntry], log_level: str) -> int:
+def run_processes(config: Path, layout: List[NodeEntry], outer: str, args: List[str]) -> int:
     """One process per node; Ctrl-C / SIGTERM are passed on; the worst exit status is returned."""
-    children = [subprocess.Popen([sys.executable, "-m", f"muc_ros.ros.{e.kind}", *ros_args(config, e, log_level)])
+    children = [subprocess.Popen([sys.executable, "-m", f"muc_ros.ros.{e.kind}", *args,
+                                  "--ros-args", "-r", f"__ns:={join_namespace(outer, e.namespace)}"])
                 for e in layout]
 
     def forward(signum, _frame):
@@ -101,30 +95,49 @@ def run_processes(config: Path, layout: List[NodeEntry], log_level: str) -> int:
                 child.kill()
 
 
+def _config_path(given: Optional[str]) -> Path:
+    return Path(given) if given else share_file(DEFAULT_CONFIG)
+
+
 def run(args: argparse.Namespace) -> int:
-    config = Path(args.config)
     try:
-        layout = read_layout(config)
-    except ValueError as exc:
+        config = _config_path(args.config)
+        data = read_params_file(config)
+        layout = layout_of(data, f"config {config}")
+    except (ValueError, FileNotFoundError) as exc:
         print(f"muc-ros run: {exc}", file=sys.stderr)
         return 2
-    print("muc-ros run: " + ", ".join(f"{e.kind} in {e.namespace}" for e in layout)
-          + (" (one process each)" if args.processes else " (one process)"), flush=True)
+    outer, user_args = split_namespace(args.ros_args)
+    print("muc-ros run: " + ", ".join(f"{e.kind} in {join_namespace(outer, e.namespace)}" for e in layout)
+          + (" (one process each)" if args.processes else " (one process)") + f" from {config}", flush=True)
     runner = run_processes if args.processes else run_in_process
-    return runner(config, layout, args.log_level)
+    if not outer.strip("/"):
+        return runner(config, layout, outer, node_args(config, args.log_level, outer, user_args))
+    import yaml
+
+    with tempfile.TemporaryDirectory(prefix="muc_ros_run_") as folder:
+        rewritten = Path(folder) / config.name  # the entries under the outer namespace (core.layout)
+        rewritten.write_text(yaml.safe_dump(namespaced_params(data, outer), sort_keys=False), encoding="utf-8")
+        return runner(rewritten, layout, outer, node_args(rewritten, args.log_level, outer, user_args))
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run", help="bring up the encoder nodes and the fusion node from a parameter file",
         description="Start one encoder node per '/<ns>/encoder_node' entry of the ROS 2 parameter file and "
-                    "the 'fusion_node' entry, in one process (default) or one process per node. Stops "
-                    "cleanly on Ctrl-C and SIGTERM. Every parameter is documented in muc_ros/config/muc.yaml.",
-        epilog="example:\n  muc-ros run --config muc_ros/config/muc.yaml\n"
-               "  ros2 topic echo /fused_body   # in a full ROS install",
+                    "the 'fusion_node' entry, in one process (default) or one process per node, as "
+                    "'ros2 launch muc_ros muc.launch.py' does. Stops cleanly on Ctrl-C and SIGTERM. Every "
+                    "parameter is documented in the config. Arguments after --ros-args go to every node; "
+                    "'-r __ns:=/outer' puts the whole rig under /outer.",
+        epilog="examples:\n"
+               "  muc-ros run                                   # the installed config/muc.yaml\n"
+               "  muc-ros run --config my_rig.yaml --processes\n"
+               "  muc-ros run --ros-args -p use_sim_time:=true  # with 'muc-ros bag play ... --clock'\n"
+               "  muc-ros run --ros-args -r __ns:=/robot1 -r fused_body:=body\n"
+               "  ros2 topic echo /fused_body                   # in a full ROS install",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", default="muc_ros/config/muc.yaml", help="ROS 2 parameter file (default: %(default)s)")
+    p.add_argument("--config", help=f"ROS 2 parameter file (default: {DEFAULT_CONFIG} of the installed muc_ros)")
     p.add_argument("--processes", action="store_true", help="one OS process per node instead of one for all")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warn", "error"),
                    help="ROS log level (default: %(default)s)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, ros_args=[], takes_ros_args=True)
