@@ -1,9 +1,11 @@
 """Encoder node: one camera's `image` -> `view_estimate` (muc_msgs/ViewEstimate, the image's header).
 
-    ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 -p camera_id:=cam0 -p backend:=simulated
+    ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 -r ground_truth:=/ground_truth \
+        -p camera_id:=cam0 -p backend:=simulated
 
 With the simulated backend it also subscribes `ground_truth` (muc_msgs/BodyGroundTruth) and pairs
-it with the images by stamp. With box_source 'topic' it subscribes `person_box`
+it with the images by stamp; the rig has one such topic (`muc-ros sim` writes /ground_truth), hence
+the remap out of the camera's namespace. With box_source 'topic' it subscribes `person_box`
 (geometry_msgs/PolygonStamped: points[0] = min corner, points[1] = max corner, pixels).
 """
 
@@ -22,6 +24,7 @@ from sensor_msgs.msg import Image
 
 from muc_ros.core.backends import create_backend
 from muc_ros.core.diagnostics import NodeStats, ThrottledLog
+from muc_ros.core.node_help import node_help, wants_help
 from muc_ros.core.encoder_core import EncoderCore
 from muc_ros.core.params import ENCODER_PARAMS, ParameterError, validate
 from muc_ros.encoder.base import EncoderBackend
@@ -135,6 +138,9 @@ class EncoderNode(Node):
 
 def main(args: Optional[Sequence[str]] = None) -> int:
     """Console entry point (`encoder_node`, `ros2 run muc_ros encoder_node`)."""
+    if wants_help(args):
+        print(node_help("encoder_node", __doc__, ENCODER_PARAMS))
+        return 0
     return run_nodes(lambda: [EncoderNode()], args, "encoder_node")
 
 

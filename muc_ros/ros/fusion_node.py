@@ -20,6 +20,7 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from muc_ros.core.diagnostics import NodeStats, ThrottledLog
+from muc_ros.core.node_help import node_help, wants_help
 from muc_ros.core.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
 from muc_ros.core.params import FUSION_PARAMS, validate_fusion
 from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
@@ -90,6 +91,9 @@ class FusionNode(Node):
 
 def main(args: Optional[Sequence[str]] = None) -> int:
     """Console entry point (`fusion_node`, `ros2 run muc_ros fusion_node`)."""
+    if wants_help(args):
+        print(node_help("fusion_node", __doc__, FUSION_PARAMS))
+        return 0
     return run_nodes(lambda: [FusionNode()], args, "fusion_node")
 
 
