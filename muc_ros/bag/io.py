@@ -49,6 +49,8 @@ def make_qos(reliable: bool = True, transient_local: bool = False, depth: int = 
 
 
 DEFAULT_QOS = make_qos()
+#: the smallest split size rosbag2's MCAP storage accepts (MCAPStorage::get_minimum_split_file_size), bytes
+MIN_SPLIT_BYTES = 1024
 
 
 @dataclass(frozen=True)
@@ -192,6 +194,12 @@ def _describe(exc: BaseException) -> str:
 class BagWriter:
     """Write a rosbag2 MCAP bag: a directory (metadata.yaml + <name>.mcap) or, for a '.mcap' path, one file.
 
+    Split bags (directories only): with max_file_bytes or max_file_duration_ns the bag is written as
+    <name>_0.mcap, <name>_1.mcap, ... listed in one metadata.yaml, as rosbag2's SequentialWriter
+    splits (`ros2 bag record -b / -d`): a new file starts before a message when the current file
+    has reached max_file_bytes on disk or the message lies more than max_file_duration_ns after the
+    file's first message. Every file holds every topic's schema and channel.
+
     The file is what rosbag2's MCAP storage writes: profile 'ros2', schemas `ros2msg` with the full
     concatenated definition (nested types included), channels with `offered_qos_profiles` and
     `topic_type_hash` (RIHS01) metadata, zstd chunks at level 1 (as rosbag2 writes them) with CRCs
@@ -200,10 +208,19 @@ class BagWriter:
     """
 
     def __init__(self, path: os.PathLike | str, store: Optional[Typestore] = None, overwrite: bool = False,
-                 compress: bool = True):
+                 compress: bool = True, max_file_bytes: Optional[int] = None,
+                 max_file_duration_ns: Optional[int] = None):
         self.path = Path(path)
         self.store = store or muc_typestore()
         self.single_file = self.path.suffix == ".mcap"
+        self._split = max_file_bytes is not None or max_file_duration_ns is not None
+        if self._split and self.single_file:
+            raise BagError(f"{self.path}: a split bag is a directory (several .mcap files and one metadata.yaml); "
+                           "give a directory name, not a .mcap file")
+        if max_file_bytes is not None and max_file_bytes < MIN_SPLIT_BYTES:
+            raise BagError(f"{self.path}: split size {max_file_bytes} bytes is below the smallest, "
+                           f"{MIN_SPLIT_BYTES} bytes (rosbag2's MCAP storage minimum)")
+        self.max_file_bytes, self.max_file_duration_ns = max_file_bytes, max_file_duration_ns
         if self.path.exists() and not overwrite:
             raise BagError(f"{self.path}: exists already (remove it or choose another output)")
         if not self.path.parent.is_dir():
@@ -218,6 +235,12 @@ class BagWriter:
         self._topics: Dict[str, _TopicOut] = {}
         self._start_ns: Optional[int] = None
         self._end_ns = 0
+        self._files: List[_FileOut] = []
+
+    @property
+    def files(self) -> List[str]:
+        """Names of the bag's .mcap files so far, in order."""
+        return [f.name for f in self._files]
 
     @property
     def counts(self) -> Dict[str, int]:
@@ -227,10 +250,46 @@ class BagWriter:
     def __enter__(self) -> "BagWriter":
         shutil.rmtree(self._tmp_root, ignore_errors=True)
         self._tmp_root.mkdir()
-        self._stream = open(self._tmp_root / f"{self._bag_name}.mcap", "wb")
+        self._open_file()
+        return self
+
+    def _open_file(self) -> None:
+        """Start the next .mcap file (<name>.mcap, or <name>_<k>.mcap when splitting) with every topic."""
+        name = f"{self._bag_name}_{len(self._files)}.mcap" if self._split else f"{self._bag_name}.mcap"
+        self._files.append(_FileOut(name))
+        self._stream = open(self._tmp_root / name, "wb")
         self._mcap = McapWriter(self._stream, compression=self._compression, enable_crcs=True)
         self._mcap.start(profile="ros2", library=f"muc_ros {__version__}")
-        return self
+        self._schemas = {}
+        for topic, out in self._topics.items():
+            out.channel = self._register(topic, out)
+
+    def _register(self, topic: str, out: "_TopicOut") -> int:
+        """Schema (once per type) and channel of `topic` in the current file; the channel id."""
+        if out.msgtype not in self._schemas:
+            self._schemas[out.msgtype] = self._mcap.register_schema(name=out.msgtype, encoding="ros2msg",
+                                                                    data=out.msgdef.encode("utf-8"))
+        qos_yaml = yaml.safe_dump(dump_qos_v9(list(out.qos)), sort_keys=True)
+        return self._mcap.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[out.msgtype],
+                                           metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": out.rihs01})
+
+    def _finish_file(self) -> None:
+        """Close the current file with its 'rosbag2' metadata record (the bag so far, as rosbag2 writes it)."""
+        mcap, stream = self._mcap, self._stream
+        self._mcap = self._stream = None
+        try:
+            mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(self._metadata(), sort_keys=False)})
+            with compression_level(ROSBAG2_ZSTD_LEVEL):
+                mcap.finish()
+        finally:
+            stream.close()
+
+    def _due_split(self, t: int) -> bool:
+        current = self._files[-1]
+        if self.max_file_bytes is not None and self._stream.tell() >= self.max_file_bytes:
+            return True
+        return (self.max_file_duration_ns is not None and current.start_ns is not None
+                and t - current.start_ns > self.max_file_duration_ns)
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[Qos] = (DEFAULT_QOS,),
                   msgdef: Optional[str] = None, rihs01: Optional[str] = None) -> None:
@@ -244,14 +303,9 @@ class BagWriter:
             except UnknownMessageType as exc:
                 raise BagError(f"{self.path}: topic {topic}: {exc}") from None
             msgdef, rihs01 = message_definition(self.store, msgtype)
-        if msgtype not in self._schemas:
-            self._schemas[msgtype] = self._mcap.register_schema(name=msgtype, encoding="ros2msg",
-                                                                data=msgdef.encode("utf-8"))
-        qos_yaml = yaml.safe_dump(dump_qos_v9(list(qos)), sort_keys=True)
-        channel = self._mcap.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
-            metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": rihs01})
-        self._topics[topic] = _TopicOut(channel, msgtype, list(qos), rihs01)
+        out = _TopicOut(-1, msgtype, list(qos), rihs01, msgdef)
+        out.channel = self._register(topic, out)
+        self._topics[topic] = out
 
     def write(self, topic: str, log_time_ns: int, data: bytes | memoryview) -> None:
         """Append serialized CDR bytes at `log_time_ns` (the bag clock, ns since the epoch)."""
@@ -261,6 +315,9 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {topic} was not added before writing")
         t = int(log_time_ns)
         try:
+            if self._split and self._files[-1].count and self._due_split(t):
+                self._finish_file()
+                self._open_file()  # re-registers every channel, `out.channel` included
             with compression_level(ROSBAG2_ZSTD_LEVEL):  # a full chunk is compressed inside add_message
                 self._mcap.add_message(channel_id=out.channel, log_time=t, publish_time=t, sequence=out.count,
                                        data=bytes(data))
@@ -269,28 +326,26 @@ class BagWriter:
         out.count += 1
         self._start_ns = t if self._start_ns is None else min(self._start_ns, t)
         self._end_ns = max(self._end_ns, t)
+        self._files[-1].add(t)
 
     def write_msg(self, topic: str, log_time_ns: int, msg) -> None:
         """Serialize a rosbags message of this writer's store and append it."""
         self.write(topic, log_time_ns, self.store.serialize_cdr(msg, msg.__msgtype__))
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        mcap, stream = self._mcap, self._stream
-        self._mcap = self._stream = None
+        stream = self._stream
         try:
             if exc_type is None:
-                info = self._metadata()
-                mcap.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False)})
-                with compression_level(ROSBAG2_ZSTD_LEVEL):
-                    mcap.finish()
-                stream.close()
+                self._finish_file()
                 if not self.single_file:
                     (self._tmp_root / "metadata.yaml").write_text(
-                        yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False), encoding="utf-8")
+                        yaml.safe_dump({"rosbag2_bagfile_information": self._metadata()}, sort_keys=False),
+                        encoding="utf-8")
                 self._move_into_place()
         except OSError as exc:
             raise BagError(f"{self.path}: could not finish writing, nothing written: {_describe(exc)}") from None
         finally:
+            self._mcap = self._stream = None
             if stream is not None and not stream.closed:
                 stream.close()
             shutil.rmtree(self._tmp_root, ignore_errors=True)
@@ -300,7 +355,6 @@ class BagWriter:
         start = self._start_ns or 0
         duration = self._end_ns - start if self._start_ns is not None else 0
         count = sum(t.count for t in self._topics.values())
-        file_name = f"{self._bag_name}.mcap"
         return {
             "version": 9,
             "storage_identifier": "mcap",
@@ -315,9 +369,10 @@ class BagWriter:
             ],
             "compression_format": "",
             "compression_mode": "",
-            "relative_file_paths": [file_name],
-            "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": count}],
+            "relative_file_paths": [f.name for f in self._files],
+            "files": [{"path": f.name, "starting_time": {"nanoseconds_since_epoch": f.start_ns or 0},
+                       "duration": {"nanoseconds": f.end_ns - (f.start_ns or 0)}, "message_count": f.count}
+                      for f in self._files],
             "custom_data": {},
             "ros_distro": "jazzy",
         }
@@ -334,8 +389,24 @@ class BagWriter:
 
 @dataclass
 class _TopicOut:
-    channel: int
+    channel: int  # in the current file
     msgtype: str
     qos: List[Qos]
     rihs01: str
+    msgdef: str
     count: int = 0
+
+
+@dataclass
+class _FileOut:
+    """One .mcap file of the bag: its name, the log times of its first and last message, its count."""
+
+    name: str
+    start_ns: Optional[int] = None
+    end_ns: int = 0
+    count: int = 0
+
+    def add(self, t: int) -> None:
+        self.start_ns = t if self.start_ns is None else min(self.start_ns, t)
+        self.end_ns = max(self.end_ns, t)
+        self.count += 1
