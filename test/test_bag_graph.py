@@ -64,7 +64,7 @@ def _by_topic(path):
 
 def test_play_into_record_keeps_bytes_timing_and_qos(tmp_path, ros_domain_env):
     _input_bag(tmp_path / "in.mcap")
-    _record_and_play(ros_domain_env, tmp_path / "in.mcap", tmp_path / "rec", ["--clock"])
+    _record_and_play(ros_domain_env, tmp_path / "in.mcap", tmp_path / "rec", ["--clock-topics-all"])
     played, _ = _by_topic(tmp_path / "in.mcap")
     recorded, topics = _by_topic(tmp_path / "rec")
     assert set(recorded) == {"/cam0/view_estimate", "/cam1/view_estimate", "/clock"}

@@ -32,15 +32,47 @@ def _stamp(ns: int) -> str:
     return f"{when}.{nsec // 1_000_000:03d} UTC ({sec}.{nsec:09d})"
 
 
+def ros_distro(path: Path, reader: BagReader) -> str:
+    """The ROS distribution the bag was written under, as `ros2 bag info` prints it ('unknown' if unsaid).
+
+    A directory has it in metadata.yaml (rosbags reads it); a lone .mcap file in its 'rosbag2'
+    metadata record, which rosbag2's MCAP storage writes into every file."""
+    distro = reader.ros_distro
+    if not distro and path.is_file() and path.suffix == ".mcap":
+        import yaml
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as stream:
+            for record in make_reader(stream).iter_metadata():
+                if record.name == "rosbag2":
+                    info = yaml.safe_load(record.metadata.get("serialized_metadata", "")) or {}
+                    distro = info.get("ros_distro") or info.get("rosbag2_bagfile_information", {}).get("ros_distro")
+    return distro or "unknown"
+
+
+def bag_files(path: Path) -> List[str]:
+    """The bag's storage files in order: the path itself, or those metadata.yaml lists (a split bag has several)."""
+    if path.is_dir() and (path / "metadata.yaml").is_file():
+        import yaml
+
+        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        names = (info or {}).get("rosbag2_bagfile_information", {}).get("relative_file_paths") or []
+        return [str(path / Path(name).name) for name in names] or [str(path)]
+    return [str(path)]
+
+
 def describe_bag(path: os.PathLike | str) -> List[str]:
     """Lines describing the bag at `path` (raises BagError when it cannot be read)."""
     path = Path(path)
     with BagReader(path) as reader:
         topics = reader.topics
+        files = bag_files(path)
         lines = [
-            f"Files:             {path}",
+            f"Files:             {files[0]}",
+            *(f"                   {f}" for f in files[1:]),
             f"Bag size:          {_human_bytes(_size(path))}",
             f"Storage id:        {'sqlite3' if path.suffix == '.db3' or any(path.glob('*.db3')) else 'mcap'}",
+            f"ROS Distro:        {ros_distro(path, reader)}",
             f"Duration:          {reader.duration_ns / 1e9:.3f} s",
             f"Start:             {_stamp(reader.start_ns) if reader.message_count else '-'}",
             f"End:               {_stamp(reader.end_ns) if reader.message_count else '-'}",

@@ -110,6 +110,11 @@ class BagReader:
         return out
 
     @property
+    def ros_distro(self) -> Optional[str]:
+        """metadata.yaml's ros_distro (None where the bag does not say, e.g. a lone .mcap file)."""
+        return self._reader.ros_distro
+
+    @property
     def message_count(self) -> int:
         return int(self._reader.message_count)
 

@@ -1,13 +1,16 @@
-"""`muc-ros bag info | play | record`: the bag tools, shaped like `ros2 bag`.
+"""`muc-ros bag info | play | record`: the bag tools, with ros2 bag's flag names.
 
 info reads any rosbag2 bag (MCAP or sqlite3, directory or single file) without ROS; play and
 record talk to the ROS graph (muc_ros.ros.bag_play / bag_record, the only parts that need rclpy).
+Where ours had other names first they stay as aliases (--start for --start-offset, --duration for
+--playback-duration). Everything after --ros-args goes to the player's or recorder's node.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from datetime import datetime
 
 from muc_ros.bag.errors import BagError
 
@@ -24,12 +27,33 @@ def run_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_play(args: argparse.Namespace) -> int:
-    from muc_ros.ros.bag_play import PlayOptions, play
+def _topic_filter(args: argparse.Namespace, everything: bool):
+    from muc_ros.core.topic_filter import TopicFilter
 
-    options = PlayOptions(rate=args.rate, loop=args.loop, topics=args.topics, start_offset_s=args.start,
-                          duration_s=args.duration, clock=args.clock, delay_s=args.delay,
-                          wait_for_subscribers_s=args.wait_for_subscribers, quiet=args.quiet)
+    return TopicFilter(all=everything, topics=args.topics or [], regex=args.regex,
+                       exclude_regex=args.exclude_regex, exclude_topics=args.exclude_topics or [])
+
+
+def _qos_overrides(args: argparse.Namespace) -> dict:
+    if not args.qos_profile_overrides_path:
+        return {}
+    from muc_ros.ros.bag_graph import qos_overrides
+
+    return qos_overrides(args.qos_profile_overrides_path)
+
+
+def run_play(args: argparse.Namespace) -> int:
+    from muc_ros.ros.bag_play import PlayOptions, parse_remaps, play
+
+    try:
+        options = PlayOptions(rate=args.rate, loop=args.loop, filter=_topic_filter(args, not (args.topics or args.regex)),
+                              start_offset_s=args.start_offset, duration_s=args.playback_duration,
+                              clock_hz=args.clock, clock_each_message=args.clock_topics_all, delay_s=args.delay,
+                              wait_for_subscribers_s=args.wait_for_subscribers, remaps=parse_remaps(args.remap or []),
+                              qos_overrides=_qos_overrides(args), ros_args=args.ros_args, quiet=args.quiet)
+    except ValueError as exc:
+        print(f"muc-ros bag play: {exc}", file=sys.stderr)
+        return 2
     try:
         return play(args.bag, options)
     except (BagError, ValueError) as exc:
@@ -40,35 +64,71 @@ def run_play(args: argparse.Namespace) -> int:
 def run_record(args: argparse.Namespace) -> int:
     from muc_ros.ros.bag_record import RecordOptions, record
 
-    if not args.all and not args.topics:
-        print("muc-ros bag record: name the topics to record, or -a/--all", file=sys.stderr)
+    args.topics = (args.topics or []) + (args.topics_positional or [])
+    if not (args.all or args.topics or args.regex):
+        print("muc-ros bag record: name the topics to record (--topics), a --regex, or -a/--all", file=sys.stderr)
         return 2
-    options = RecordOptions(topics=None if args.all else args.topics, duration_s=args.duration,
-                            max_messages=args.max_messages, overwrite=args.force, quiet=args.quiet)
+    output = args.output or datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")  # ros2 bag record's default
     try:
-        return record(args.output, options)
+        options = RecordOptions(filter=_topic_filter(args, args.all), duration_s=args.duration,
+                                max_messages=args.max_messages, max_bag_size=args.max_bag_size or None,
+                                max_bag_duration_s=args.max_bag_duration or None, use_sim_time=args.use_sim_time,
+                                qos_overrides=_qos_overrides(args), ros_args=args.ros_args, overwrite=args.force,
+                                quiet=args.quiet)
+    except ValueError as exc:
+        print(f"muc-ros bag record: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return record(output, options)
     except (BagError, ValueError) as exc:
         print(f"muc-ros bag record: {exc}", file=sys.stderr)
         return 1
 
 
-def _positive(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"got {text}, expected a number > 0")
+def _number(minimum: float, strict: bool, kind=float):
+    """argparse type: a number (of `kind`) > minimum (strict) or >= minimum."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if value is None or not (value > minimum if strict else value >= minimum):
+            sign = ">" if strict else ">="
+            raise argparse.ArgumentTypeError(f"got '{text}', expected {'an integer' if kind is int else 'a number'} "
+                                             f"{sign} {minimum:g}")
+        return value
+    return parse
+
+
+_positive, _non_negative = _number(0, True), _number(0, False)
+
+
+def _split_size(text: str) -> int:
+    """argparse type of -b: 0 (no split) or at least rosbag2's smallest MCAP split size."""
+    from muc_ros.bag.io import MIN_SPLIT_BYTES
+
+    value = _number(0, False, int)(text)
+    if 0 < value < MIN_SPLIT_BYTES:
+        raise argparse.ArgumentTypeError(f"got {value}, expected 0 (no split) or at least {MIN_SPLIT_BYTES} bytes")
     return value
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"got {text}, expected a number >= 0")
-    return value
+def _add_filter_options(parser: argparse.ArgumentParser, verb: str) -> None:
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help=f"{verb} these topics")
+    parser.add_argument("-e", "--regex", default="", metavar="REGEX",
+                        help=f"{verb} the topics a part of whose name matches this regular expression")
+    parser.add_argument("-x", "--exclude-regex", default="", metavar="REGEX",
+                        help=f"do not {verb} the topics a part of whose name matches this regular expression")
+    parser.add_argument("--exclude-topics", nargs="+", metavar="TOPIC", help=f"do not {verb} these topics")
+    parser.add_argument("--qos-profile-overrides-path", metavar="FILE",
+                        help="YAML file of topic -> QoS profile (history, depth, reliability, durability, deadline, "
+                             "lifespan, liveliness, liveliness_lease_duration), as ros2 bag reads it")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bag", help="inspect, play and record rosbag2 MCAP bags",
-                       description="Bag tools shaped like 'ros2 bag' (which is not available from PyPI wheels).")
+                       description="Bag tools with ros2 bag's flags (ros2 bag itself is not available from PyPI "
+                                   "wheels). play and record take --ros-args for their node.")
     bag = p.add_subparsers(dest="bag_command", metavar="<bag command>")
 
     def show_help(args: argparse.Namespace) -> int:
@@ -78,40 +138,66 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=show_help)
 
     info = bag.add_parser("info", help="topics, types, message counts, duration of a bag",
-                          description="Print a bag's files, duration, start and end, and per topic its type, message "
-                                      "count, rate and recorded QoS. Reads rosbag2 directories (MCAP or sqlite3) and "
-                                      "single .mcap files, including bags written by rosbags or ros2 bag.")
+                          description="Print a bag's files, size, storage, ROS distribution, duration, start and end, "
+                                      "and per topic its type, message count, rate and recorded QoS. Reads rosbag2 "
+                                      "directories (MCAP or sqlite3, split or not) and single .mcap files, including "
+                                      "bags written by rosbags or ros2 bag.")
     info.add_argument("bag", help="rosbag2 directory or .mcap file")
     info.set_defaults(func=run_info)
 
     play = bag.add_parser("play", help="publish a bag's messages into the ROS graph with the recorded timing",
                           description="Publish the serialized messages of a bag on their topics, with the recorded "
-                                      "QoS and timing (log time). Needs rclpy and the message packages.")
+                                      "QoS and timing (log time). Needs rclpy and the message packages.",
+                          epilog="examples:\n  muc-ros bag play run/ -l --clock 100     # loop, /clock at 100 Hz "
+                                 "(use_sim_time)\n  muc-ros bag play run/ -r 0.5 --topics /cam0/image --remap "
+                                 "/cam0/image:=/left/image",
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
     play.add_argument("bag", help="rosbag2 directory or .mcap file")
-    play.add_argument("--rate", type=_positive, default=1.0, help="playback speed factor (default 1.0)")
-    play.add_argument("--loop", action="store_true", help="start again at the end (until Ctrl-C)")
-    play.add_argument("--topics", nargs="+", metavar="TOPIC", help="play only these topics")
-    play.add_argument("--start", type=_non_negative, default=0.0, metavar="SECONDS",
-                      help="skip this many seconds from the bag's start (default 0)")
-    play.add_argument("--duration", type=_positive, metavar="SECONDS", help="play at most this many seconds of the bag")
-    play.add_argument("--clock", action="store_true", help="also publish the bag time on /clock (for use_sim_time)")
-    play.add_argument("--delay", type=_non_negative, default=0.0, metavar="SECONDS",
-                      help="wait this long after creating the publishers before playing (default 0)")
+    play.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback speed factor (default 1.0)")
+    play.add_argument("-l", "--loop", action="store_true", help="start again at the end (until Ctrl-C)")
+    _add_filter_options(play, "play")
+    play.add_argument("--start-offset", "--start", dest="start_offset", type=_non_negative, default=0.0,
+                      metavar="SECONDS", help="start this many seconds into the bag (default 0)")
+    play.add_argument("--playback-duration", "--duration", dest="playback_duration", type=_positive,
+                      metavar="SECONDS", help="play at most this many seconds of the bag")
+    clock = play.add_mutually_exclusive_group()
+    clock.add_argument("--clock", type=_positive, nargs="?", const=40.0, default=0.0, metavar="HZ",
+                       help="publish the bag time on /clock at HZ (default 40 when given without a value), with the "
+                            "clock QoS; a /clock recorded in the bag is then not played")
+    clock.add_argument("--clock-topics-all", action="store_true",
+                       help="publish the bag time on /clock just before each played message")
+    play.add_argument("-m", "--remap", nargs="+", metavar="OLD:=NEW", help="publish topic OLD of the bag as NEW")
+    play.add_argument("-d", "--delay", type=_non_negative, default=0.0, metavar="SECONDS",
+                      help="sleep this long before playing (each loop; default 0)")
     play.add_argument("--wait-for-subscribers", type=_non_negative, default=0.0, metavar="SECONDS",
                       help="before playing, wait up to this long until every topic has a subscriber (default 0)")
     play.add_argument("--quiet", action="store_true", help="no progress bar")
-    play.set_defaults(func=run_play)
+    play.set_defaults(func=run_play, ros_args=[], takes_ros_args=True)
 
     rec = bag.add_parser("record", help="record live topics into a rosbag2 MCAP bag",
                          description="Subscribe to topics as serialized messages and write them, with the publishers' "
                                      "offered QoS and the full message definitions, into a rosbag2 MCAP bag. Topics "
                                      "that appear later are picked up. Stop with Ctrl-C (or --duration / "
-                                     "--max-messages); the bag is complete only once the command has ended.")
-    rec.add_argument("topics", nargs="*", metavar="TOPIC", help="topics to record")
-    rec.add_argument("-a", "--all", action="store_true", help="record every topic (except /rosout, /parameter_events)")
-    rec.add_argument("-o", "--output", required=True, help="output: a rosbag2 directory, or a single .mcap file")
+                                     "--max-messages); the bag is complete only once the command has ended.",
+                         epilog="examples:\n  muc-ros bag record -a -o run -d 60          # a new file every minute\n"
+                                "  muc-ros bag record -e '/cam[0-9]/view_estimate' --topics /fused_body -o views\n"
+                                "  muc-ros bag record -a -x image -b 500000000  # no images, files of 500 MB",
+                         formatter_class=argparse.RawDescriptionHelpFormatter)
+    rec.add_argument("topics_positional", nargs="*", metavar="TOPIC", help="topics to record (as --topics)")
+    rec.add_argument("-a", "--all", "--all-topics", dest="all", action="store_true",
+                     help="record every topic (except /rosout, /parameter_events and hidden topics)")
+    _add_filter_options(rec, "record")
+    rec.add_argument("-o", "--output", help="output: a rosbag2 directory, or a single .mcap file "
+                                            "(default: rosbag2_<date>-<time> here, as ros2 bag record names it)")
+    rec.add_argument("-s", "--storage", default="mcap", choices=("mcap",), help="storage (only mcap is written)")
+    rec.add_argument("-d", "--max-bag-duration", type=_positive, default=0, metavar="SECONDS",
+                     help="start a new file after this many seconds (0 = one file); the files share one metadata.yaml")
+    rec.add_argument("-b", "--max-bag-size", type=_split_size, default=0, metavar="BYTES",
+                     help="start a new file once the current one has this many bytes (0 = one file; at least 1024)")
+    rec.add_argument("--use-sim-time", action="store_true",
+                     help="log times from /clock; nothing is written before the first /clock message")
     rec.add_argument("--duration", type=_positive, metavar="SECONDS", help="stop after this many seconds")
-    rec.add_argument("--max-messages", type=int, metavar="N", help="stop after N messages in all")
+    rec.add_argument("--max-messages", type=_number(0, True, int), metavar="N", help="stop after N messages in all")
     rec.add_argument("--force", action="store_true", help="replace the output if it exists")
     rec.add_argument("--quiet", action="store_true", help="no progress messages")
-    rec.set_defaults(func=run_record)
+    rec.set_defaults(func=run_record, ros_args=[], takes_ros_args=True)

@@ -64,7 +64,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"'muc-ros {args.command}' takes no --ros-args (run, bag play and bag record do)")
         args.ros_args = ros_args
     try:
-        return int(func(args) or 0)
+        code = int(func(args) or 0)
+        sys.stdout.flush()  # here, where a closed pipe can still be answered quietly, not at exit
+        return code
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -5,10 +5,10 @@ from __future__ import annotations
 import importlib
 import signal
 import threading
-from typing import Sequence, Type
+from typing import Dict, Sequence, Type
 
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 from muc_ros.bag.typestore import normalise_type_name
@@ -49,6 +49,58 @@ def subscription_qos(offered: Sequence[QoSProfile], depth: int = 100) -> QoSProf
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+#: what rclcpp::ClockQoS is, and rclpy's TimeSource subscribes /clock with: keep last 1, best effort
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+
+_POLICIES = {"history": HistoryPolicy, "reliability": ReliabilityPolicy, "durability": DurabilityPolicy,
+             "liveliness": LivelinessPolicy}
+_DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
+_VALUES = ("depth", "avoid_ros_namespace_conventions")
+
+
+def qos_overrides(path: str) -> Dict[str, QoSProfile]:
+    """A `--qos-profile-overrides-path` file, as ros2 bag reads it: topic -> {history: keep_last,
+    depth: 10, reliability: reliable, durability: transient_local, deadline: {sec: 1, nsec: 0}, ...}.
+
+    ValueError naming the file, the topic and the key for anything else."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = yaml.safe_load(f) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"QoS overrides {path}: cannot read it ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"QoS overrides {path}: expected topic names mapped to QoS profiles")
+    profiles = {}
+    for topic, entry in data.items():
+        where = f"QoS overrides {path}, topic {topic}"
+        if not isinstance(entry, dict):
+            raise ValueError(f"{where}: expected a mapping of QoS policies")
+        values = {}
+        for key, value in entry.items():
+            if key in _POLICIES:
+                try:
+                    values[key] = _POLICIES[key].get_from_short_key(str(value))
+                except KeyError:
+                    allowed = ", ".join(k for k in _POLICIES[key].short_keys())
+                    raise ValueError(f"{where}: {key} '{value}', allowed: {allowed}") from None
+            elif key in _DURATIONS:
+                if not (isinstance(value, dict) and set(value) == {"sec", "nsec"}):
+                    raise ValueError(f"{where}: {key} needs both sec and nsec, got {value!r}")
+                values[key] = Duration(seconds=value["sec"], nanoseconds=value["nsec"])
+            elif key in _VALUES:
+                if (isinstance(value, bool) != (key == "avoid_ros_namespace_conventions")
+                        or (key == "depth" and (not isinstance(value, int) or value < 0))):
+                    raise ValueError(f"{where}: {key} {value!r} is not valid")
+                values[key] = value
+            else:
+                raise ValueError(f"{where}: unknown key '{key}' (allowed: {', '.join([*_POLICIES, *_DURATIONS, *_VALUES])})")
+        profiles["/" + str(topic).lstrip("/")] = QoSProfile(**{"history": HistoryPolicy.KEEP_LAST, "depth": 10, **values})
+    return profiles
 
 
 def _qos_time(d: Duration) -> QosTime:
