@@ -48,7 +48,7 @@
     camera_id: cam3
 
 # ---- fusion node ------------------------------------------------------------------------------------
-# Topics: in  the view_topics; out fused_body (muc_msgs/FusedBody), mesh (muc_msgs/BodyMesh),
+# Topics: in  the view_topics; out fused_body (muc_msgs/FusedBody), mesh (muc_msgs/BodyMesh), /tf,
 #   markers (visualization_msgs/MarkerArray: mesh TRIANGLE_LIST, joints SPHERE_LIST, skeleton
 #   LINE_LIST, in the reference camera's frame), /diagnostics (input rate per view topic, sets fused,
 #   partial sets, fusion latency p50/p95, drops by reason). Output stamps are the synchronised set's
@@ -79,6 +79,13 @@
     marker_rate: 10.0           # most MarkerArray messages per second (0 = off)
     marker_face_stride: 1       # draw every N-th face in the markers (1 = full mesh)
     diagnostics_period: 1.0     # seconds between /diagnostics messages
+    tf:
+      enabled: true             # body_<id> on /tf (REP-155): hips' mid point, x forward, z up, in the
+                                #   reference camera's optical frame (held while that camera is missing)
+    hri:
+      enabled: false            # ROS4HRI: /humans/bodies/tracked (hri_msgs/IdsList) and
+                                #   /humans/bodies/<id>/joint_states (human_description's joints)
+      lost_after: 1.0           # a body not fused for this long is dropped; the next gets a new id
     smoothing:                  # One-Euro filter on the fused parameters (less jitter, some lag)
       enabled: false
       min_cutoff: 1.0           # cut-off at rest, Hz: lower = smoother, more lag

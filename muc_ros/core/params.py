@@ -132,6 +132,12 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
               allowed="a number > 0 (Hz)"),
     ParamSpec("diagnostics_period", 1.0, "seconds between /diagnostics messages", check=_positive,
               allowed="a number > 0 (seconds)"),
+    ParamSpec("tf.enabled", True, "publish the body's frame body_<id> on /tf (REP-155: at the hips' mid point, "
+              "x forward, z up; parent: the reference camera's optical frame)"),
+    ParamSpec("hri.enabled", False, "publish ROS4HRI topics: /humans/bodies/tracked (hri_msgs/IdsList) and "
+              "/humans/bodies/<id>/joint_states (sensor_msgs/JointState, human_description's joints)"),
+    ParamSpec("hri.lost_after", 1.0, "a body not fused for this long is no longer tracked, and the next one gets "
+              "a new id, seconds", check=_positive, allowed="a number > 0 (seconds)"),
     *qos_specs("qos", "the view subscriptions and the fused_body, mesh and markers publishers"),
 )
 

@@ -14,6 +14,7 @@ from typing import Any, Dict, List, Type
 from muc_ros.bag import convert as bag_convert
 from muc_ros.bag.typestore import muc_typestore
 from muc_ros.core.diagnostics import StatusReport
+from muc_ros.core.human_outputs import HumanOutputs
 from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ViewEstimate
 
 # reading rclpy messages (validated; raise InvalidInput naming the field)
@@ -65,4 +66,43 @@ def diagnostics_msg(reports: List[StatusReport], stamp):
         msg.status.append(DiagnosticStatus(
             level=bytes([r.level]), name=r.name, message=r.message, hardware_id=r.hardware_id,
             values=[KeyValue(key=k, value=v) for k, v in r.values.items()]))
+    return msg
+
+
+def time_msg(stamp_ns: int):
+    """builtin_interfaces/Time of a stamp in ns."""
+    from builtin_interfaces.msg import Time
+
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def tf_msg(out: HumanOutputs):
+    """tf2_msgs/TFMessage holding body_<id> in its parent frame (REP-155)."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    t = TransformStamped()
+    t.header.stamp, t.header.frame_id, t.child_frame_id = time_msg(out.stamp_ns), out.parent, out.child
+    t.transform.translation.x, t.transform.translation.y, t.transform.translation.z = map(float, out.translation)
+    w, x, y, z = map(float, out.rotation_wxyz)
+    t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z, t.transform.rotation.w = x, y, z, w
+    return TFMessage(transforms=[t])
+
+
+def joint_state_msg(out: HumanOutputs):
+    """sensor_msgs/JointState of the body's human_description joints (radians)."""
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=list(out.joint_names), position=[float(v) for v in out.joint_positions])
+    msg.header.stamp, msg.header.frame_id = time_msg(out.stamp_ns), out.child
+    return msg
+
+
+def ids_msg(ids: List[str], stamp_ns: int, frame_id: str):
+    """hri_msgs/IdsList (REP-155 /humans/bodies/tracked)."""
+    from hri_msgs.msg import IdsList
+
+    msg = IdsList(ids=list(ids))
+    msg.header.stamp, msg.header.frame_id = time_msg(stamp_ns), frame_id
     return msg

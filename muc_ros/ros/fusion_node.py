@@ -1,10 +1,12 @@
-"""Fusion node: N ViewEstimate topics -> fused_body, mesh, markers, /diagnostics.
+"""Fusion node: N ViewEstimate topics -> fused_body, mesh, markers, /tf, /diagnostics (and ROS4HRI topics).
 
     ros2 run muc_ros fusion_node --ros-args --params-file muc_ros/config/muc.yaml
     fusion_node --ros-args -p view_topics:="[cam0/view_estimate, cam1/view_estimate]"
 
 A thin adapter around muc_ros.core.fusion_core.FusionCore: parameters in, messages converted at
-the edge, outputs published as CDR bytes. See muc_ros/config/muc.yaml for every parameter.
+the edge, outputs published as CDR bytes. See muc_ros/config/muc.yaml for every parameter. body_<id>
+goes on /tf (tf.enabled) and, with hri.enabled, /humans/bodies/tracked and
+/humans/bodies/<id>/joint_states follow REP-155 (muc_ros.core.human_outputs).
 """
 
 from __future__ import annotations
@@ -16,12 +18,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 from muc_msgs.msg import BodyMesh as BodyMeshMsg
 from muc_msgs.msg import FusedBody as FusedBodyMsg
 from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
+from hri_msgs.msg import IdsList
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from muc_ros.core.diagnostics import NodeStats, ThrottledLog
 from muc_ros.core.node_help import node_help, wants_help
 from muc_ros.core.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
+from muc_ros.core.human_outputs import HumanBodies, hip_rest_of
 from muc_ros.core.params import FUSION_PARAMS, validate_fusion
 from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
 from muc_ros.ros import convert
@@ -29,6 +36,9 @@ from muc_ros.ros.node_params import declare, qos
 from muc_ros.ros.spin import run_nodes
 
 TICK_PERIOD_S = 0.01  # how often silent cameras are checked for (partial sets), seconds
+#: tf2_ros' DynamicBroadcasterQoS (what TransformBroadcaster publishes /tf with): keep last 100, reliable
+TF_QOS = QoSProfile(depth=100)
+HRI_TRACKED = "/humans/bodies/tracked"
 
 
 class FusionNode(Node):
@@ -55,6 +65,14 @@ class FusionNode(Node):
         self.core = FusionCore(FusionSettings.from_params(values), pipeline, self,
                                NodeStats(self.get_fully_qualified_name()), warn, pose_body=pose_body,
                                vertex_region=region, parents=parents)
+        self._humans = None
+        if values["tf.enabled"] or values["hri.enabled"]:
+            self._humans = HumanBodies(hip_rest_of(body_model), lambda: self.core.reference_camera, self.core.stats,
+                                       warn, lost_after_ns=int(values["hri.lost_after"] * 1e9))
+        self._pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS) if values["tf.enabled"] else None
+        self._pub_tracked = self.create_publisher(IdsList, HRI_TRACKED, 10) if values["hri.enabled"] else None
+        self._pub_joints = {}  # body id -> its joint_states publisher
+        self._frame = ""       # the declared output frame, once seen
         for topic in values["view_topics"]:
             self.create_subscription(ViewEstimateMsg, topic, lambda msg, t=topic: self._on_view(t, msg), out_qos)
         self.create_timer(TICK_PERIOD_S, lambda: self.core.tick(self._now_ns()))
@@ -77,6 +95,28 @@ class FusionNode(Node):
     # FusionSink: the core's outputs, published as serialised CDR
     def fused_body(self, body: FusedBody) -> None:
         self._pub_body.publish(convert.to_cdr(body))
+        if self._humans is None:
+            return
+        out = self._humans.on_body(body, self._now_ns())
+        if out is None:
+            return
+        self._frame = out.parent
+        if self._pub_tf is not None:
+            self._pub_tf.publish(convert.tf_msg(out))
+        if self._pub_tracked is not None:
+            self._publish_tracked([out.body_id], out.stamp_ns)
+            self._joints_publisher(out.body_id).publish(convert.joint_state_msg(out))
+
+    def _joints_publisher(self, body_id: str):
+        """/humans/bodies/<id>/joint_states, made when the id first appears; those of lost ids are removed."""
+        if body_id not in self._pub_joints:
+            for old in self._pub_joints.values():
+                self.destroy_publisher(old)
+            self._pub_joints = {body_id: self.create_publisher(JointState, f"/humans/bodies/{body_id}/joint_states", 10)}
+        return self._pub_joints[body_id]
+
+    def _publish_tracked(self, ids, stamp_ns: int) -> None:
+        self._pub_tracked.publish(convert.ids_msg(ids, stamp_ns, self._frame))
 
     def mesh(self, mesh: BodyMesh) -> None:
         self._pub_mesh.publish(convert.to_cdr(mesh))
@@ -86,6 +126,8 @@ class FusionNode(Node):
 
     def _publish_diagnostics(self) -> None:
         now = self.get_clock().now()
+        if self._pub_tracked is not None and not self._humans.tracked(now.nanoseconds):
+            self._publish_tracked([], now.nanoseconds)  # REP-155: the list, empty too, goes out all the time
         self._pub_diag.publish(convert.diagnostics_msg(self.core.report(now.nanoseconds), now.to_msg()))
 
 

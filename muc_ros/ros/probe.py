@@ -3,12 +3,15 @@ recorder of fused_body and /diagnostics. Each writes one JSON object per line (f
 
     python -m muc_ros.ros.probe views --camera cam0 --rate 30 --seconds 6 --log cam0.jsonl
     python -m muc_ros.ros.probe record --log fused.jsonl
+    python -m muc_ros.ros.probe hri --log hri.jsonl
 
 views: waits until the fusion node subscribes (and for --start-file); frame k is due at
 start + k / rate (wall clock), its stamp is that time plus a uniform jitter of +-jitter_ms.
 Logged: stamp_ns, publish_ns.
 record: logged per FusedBody: stamp_ns, camera_ids, view_stamps_ns, receive_ns; per diagnostics
-status of the fusion node: its values. Both stop on SIGINT / SIGTERM.
+status of the fusion node: its values. hri: per /tf transform its frames and pose, per
+/humans/bodies/tracked message its ids, per joint_states message its topic and joints, and the message
+types /tf is offered with. All stop on SIGINT / SIGTERM.
 """
 
 from __future__ import annotations
@@ -160,6 +163,43 @@ def run_record(args: argparse.Namespace, out: TextIO) -> None:
     rclpy.spin(node)
 
 
+def run_hri(args: argparse.Namespace, out: TextIO) -> None:
+    from hri_msgs.msg import IdsList
+    from sensor_msgs.msg import JointState
+    from tf2_msgs.msg import TFMessage
+
+    node = Node("probe_hri")
+
+    def on_tf(msg: TFMessage) -> None:
+        for t in msg.transforms:
+            r, p = t.transform.rotation, t.transform.translation
+            _log(out, tf=t.child_frame_id, parent=t.header.frame_id, stamp_ns=convert.stamp_to_ns(t.header.stamp),
+                 translation=[p.x, p.y, p.z], rotation_wxyz=[r.w, r.x, r.y, r.z])
+
+    def on_joints(topic: str, msg: JointState) -> None:
+        _log(out, joint_states=topic, names=list(msg.name), position=list(msg.position))
+
+    joint_subscriptions = {}
+    tf_types: List[str] = []
+
+    def discover() -> None:
+        for topic, types in node.get_topic_names_and_types():
+            if topic.startswith("/humans/bodies/") and topic.endswith("/joint_states") and topic not in joint_subscriptions:
+                joint_subscriptions[topic] = node.create_subscription(
+                    JointState, topic, lambda msg, t=topic: on_joints(t, msg), QoSProfile(depth=10))
+            if topic == "/tf" and not tf_types:
+                tf_types.extend(sorted({i.topic_type for i in node.get_publishers_info_by_topic("/tf")}))
+                if tf_types:
+                    _log(out, tf_types=tf_types)
+
+    node.create_subscription(TFMessage, "/tf", on_tf, QoSProfile(depth=100))
+    node.create_subscription(IdsList, "/humans/bodies/tracked", lambda m: _log(out, tracked=list(m.ids)),
+                             QoSProfile(depth=10))
+    node.create_timer(0.1, discover)
+    print("hri probe up", flush=True)
+    rclpy.spin(node)
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m muc_ros.ros.probe", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -179,13 +219,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                    "fully qualified name)")
     r.add_argument("--wait-for-publisher", type=float, default=30.0, help="seconds to wait for the node's "
                    "fused body publisher and first diagnostics before recording anyway (default: %(default)s)")
-    for p in (v, r):
+    h = sub.add_parser("hri", help="record /tf, /humans/bodies/tracked and /humans/bodies/*/joint_states")
+    for p in (v, r, h):
         p.add_argument("--log", required=True, help="JSON-lines output file")
     args, ros_args = parser.parse_known_args(argv)
     rclpy.init(args=[sys.argv[0], *ros_args])
     try:
         with open(args.log, "w", encoding="utf-8") as out:
-            (run_views if args.what == "views" else run_record)(args, out)
+            {"views": run_views, "record": run_record, "hri": run_hri}[args.what](args, out)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
