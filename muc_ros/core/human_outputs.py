@@ -15,7 +15,8 @@ when the stamps jump back by more than that (a bag played again), the next body 
 
 from __future__ import annotations
 
-import uuid
+import random
+import string
 from dataclasses import dataclass
 from typing import Callable, List, Optional
 
@@ -30,8 +31,9 @@ HipRest = Callable[[np.ndarray], np.ndarray]
 
 
 def new_body_id() -> str:
-    """A short random id, as REP-155 suggests (5 hex characters of a uuid4)."""
-    return uuid.uuid4().hex[:5]
+    """A short random id (REP-155) of 5 lowercase letters: it names topics (/humans/bodies/<id>/...), and a
+    ROS name token may not start with a digit, as REP-155's uuid4 example sometimes would."""
+    return "".join(random.choices(string.ascii_lowercase, k=5))
 
 
 @dataclass

@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 from typing import List, Optional, Sequence, Tuple
 
-from muc_ros.core.layout import (ENCODER, NodeEntry, ground_truth_remap, join_namespace, layout_of,
+from muc_ros.core.layout import (ENCODER, FUSION, NodeEntry, ground_truth_remap, join_namespace, layout_of,
                                  namespaced_params, read_params_file)
 from muc_ros.core.share import share_file
 
@@ -107,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"muc-ros run: {exc}", file=sys.stderr)
         return 2
+    if args.only:
+        layout = [e for e in layout if e.kind == args.only]
     outer, user_args = split_namespace(args.ros_args)
     print("muc-ros run: " + ", ".join(f"{e.kind} in {join_namespace(outer, e.namespace)}" for e in layout)
           + (" (one process each)" if args.processes else " (one process)") + f" from {config}", flush=True)
@@ -134,10 +136,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                "  muc-ros run --config my_rig.yaml --processes\n"
                "  muc-ros run --ros-args -p use_sim_time:=true  # with 'muc-ros bag play ... --clock'\n"
                "  muc-ros run --ros-args -r __ns:=/robot1 -r fused_body:=body\n"
+               "  muc-ros run --only encoder_node               # this host's cameras; fusion runs elsewhere\n"
                "  ros2 topic echo /fused_body                   # in a full ROS install",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help=f"ROS 2 parameter file (default: {DEFAULT_CONFIG} of the installed muc_ros)")
     p.add_argument("--processes", action="store_true", help="one OS process per node instead of one for all")
+    p.add_argument("--only", choices=(ENCODER, FUSION), help="start only the encoder nodes, or only the fusion node, "
+                   "of the file (the encoders on the cameras' host, the fusion node on another: README, Across machines)")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warn", "error"),
                    help="ROS log level (default: %(default)s)")
     p.set_defaults(func=run, ros_args=[], takes_ros_args=True)
