@@ -39,8 +39,8 @@ def test_topic_table_matches_the_nodes():
     documented = {(row[0], row[1].strip("`")) for row in rows if not row[1].startswith("`<")}
     in_code = set()
     for node, source in NODE_SOURCES.items():
-        for topic in re.findall(r"create_(?:publisher|subscription)\(\s*\w+,\s*\"([^\"]+)\"", source):
-            in_code.add((node, topic))
+        for topic in re.findall(r"create_(?:publisher|subscription)\(\s*\w+,\s*f?\"([^\"]+)\"", source):
+            in_code.add((node, re.sub(r"\{\w+\}", "<id>", topic)))  # f"/humans/bodies/{body_id}/..." -> <id>
     assert documented == in_code, f"README only: {documented - in_code}; code only: {in_code - documented}"
 
 

@@ -38,7 +38,6 @@ from muc_ros.ros.spin import run_nodes
 TICK_PERIOD_S = 0.01  # how often silent cameras are checked for (partial sets), seconds
 #: tf2_ros' DynamicBroadcasterQoS (what TransformBroadcaster publishes /tf with): keep last 100, reliable
 TF_QOS = QoSProfile(depth=100)
-HRI_TRACKED = "/humans/bodies/tracked"
 
 
 class FusionNode(Node):
@@ -70,7 +69,8 @@ class FusionNode(Node):
             self._humans = HumanBodies(hip_rest_of(body_model), lambda: self.core.reference_camera, self.core.stats,
                                        warn, lost_after_ns=int(values["hri.lost_after"] * 1e9))
         self._pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS) if values["tf.enabled"] else None
-        self._pub_tracked = self.create_publisher(IdsList, HRI_TRACKED, 10) if values["hri.enabled"] else None
+        self._pub_tracked = (self.create_publisher(IdsList, "/humans/bodies/tracked", 10) if values["hri.enabled"]
+                             else None)
         self._pub_joints = {}  # body id -> its joint_states publisher
         self._frame = ""       # the declared output frame, once seen
         for topic in values["view_topics"]:
