@@ -166,9 +166,12 @@ def test_bringup_starts_every_node_and_stops_cleanly_on_sigterm(tmp_path, ros_do
     text = (Path(__file__).resolve().parents[1] / "muc_ros" / "config" / "muc.yaml").read_text()
     config.write_text(text.replace("fusion_mode: jrn+srn ", "fusion_mode: average "))
     with ProcessGroup(tmp_path) as g:
-        proc = g.start("run", [PY, "-m", "muc_ros.cli.main", "run", "--config", str(config)], ros_domain_env)
+        # --ros-args go to every node; __ns puts the rig under /robot1, the file's entries rewritten to match
+        proc = g.start("run", [PY, "-m", "muc_ros.cli.main", "run", "--config", str(config), "--ros-args", "-r",
+                               "__ns:=/robot1", "-p", "use_sim_time:=false"], ros_domain_env)
         g.wait_for("run", "fusing 4 views", 90)
-        for cam in CAMS:
+        assert "encoder_node in /robot1/cam0" in g.output("run") and "fusion_node in /robot1 " in g.output("run")
+        for cam in CAMS:  # each camera_id comes from its own /robot1/camN/encoder_node entry
             assert f"camera '{cam}': encoder 'simulated'" in g.output("run")
         proc.send_signal(signal.SIGTERM)
         try:
