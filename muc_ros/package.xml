@@ -12,6 +12,7 @@
 
   <!-- ROS packages the code imports (rosdep keys = package names) -->
   <depend>rclpy</depend>
+  <exec_depend>ament_index_python</exec_depend>
   <depend>rcl_interfaces</depend>
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>

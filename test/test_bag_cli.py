@@ -79,7 +79,7 @@ def test_record_refuses_bad_output_and_needs_topics(tmp_path, capsys):
     assert main(["bag", "record", "-a", "-o", str(tmp_path / "taken")]) == 1
     assert "taken: exists already" in capsys.readouterr().err
     assert main(["bag", "record", "-o", str(tmp_path / "x")]) == 2
-    assert "name the topics to record, or -a/--all" in capsys.readouterr().err
+    assert "name the topics to record (--topics), a --regex, or -a/--all" in capsys.readouterr().err
 
 
 def test_info_errors_name_the_file(tmp_path, capsys):

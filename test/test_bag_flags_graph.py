@@ -3,10 +3,6 @@ a regex, an exclusion and -d splitting."""
 
 from __future__ import annotations
 
-import signal
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 import yaml
@@ -14,38 +10,25 @@ import yaml
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
 from muc_ros.bag.typestore import muc_typestore
-from test_bag_graph import START_NS, _input_bag
+from test_bag_graph import START_NS, _input_bag, _record_and_play
 
 pytestmark = pytest.mark.graph
-
-CLI = [sys.executable, "-m", "muc_ros.cli.main", "bag"]
 
 
 def test_play_clock_at_a_rate_and_remap_into_a_split_filtered_recording(tmp_path, ros_domain_env):
     _input_bag(tmp_path / "in.mcap")  # 20 frames at 20 Hz on /cam0 and /cam1/view_estimate: 0.95 s
     out = tmp_path / "rec"
-    recorder = subprocess.Popen(CLI + ["record", "-e", "^/(clock|renamed)", "-x", "cam1", "-o", str(out), "-d", "0.4"],
-                                env=ros_domain_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    try:
-        player = subprocess.run(CLI + ["play", str(tmp_path / "in.mcap"), "--quiet", "--wait-for-subscribers", "15",
-                                       "--clock", "100", "--remap", "/cam0/view_estimate:=/renamed",
-                                       "--ros-args", "-r", "__node:=renamed_player"],
-                                env=ros_domain_env, capture_output=True, text=True, timeout=60)
-        assert player.returncode == 0, player.stdout + player.stderr
-        recorder.send_signal(signal.SIGINT)
-        log, _ = recorder.communicate(timeout=30)
-        assert recorder.returncode == 0, log
-    finally:
-        if recorder.poll() is None:
-            recorder.kill()
-            recorder.wait(timeout=10)
+    _record_and_play(ros_domain_env, tmp_path / "in.mcap", out,
+                     ["--clock", "100", "--remap", "/cam0/view_estimate:=/renamed", "--ros-args", "-r",
+                      "__node:=renamed_player"], timeout_s=60, record_args=["-e", "^/(clock|renamed)", "-x", "cam1",
+                                                                            "-d", "0.4", "--quiet"])
     with BagReader(out) as reader:
         topics = {t.name: t for t in reader.topics}
         recorded = {}
         for m in reader.messages():
             recorded.setdefault(m.topic, []).append(m)
     # -e takes /clock and /renamed; /cam1/... matches neither; the player's /rosout etc. are not taken
-    assert set(topics) == {"/clock", "/renamed"}, log
+    assert set(topics) == {"/clock", "/renamed"}
     assert len(recorded["/renamed"]) == 20
     store = muc_typestore()
     betas = [C.view_from_msg(store.deserialize_cdr(m.data, m.msgtype)).params.betas[0] for m in recorded["/renamed"]]

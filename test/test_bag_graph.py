@@ -38,8 +38,8 @@ def _input_bag(path) -> None:
                 w.write_msg(f"/{cam}/view_estimate", v.stamp_ns, C.view_to_msg(v))
 
 
-def _record_and_play(env, bag, out, play_args, timeout_s=40):
-    recorder = subprocess.Popen(CLI + ["record", "-a", "-o", str(out), "--quiet"], env=env,
+def _record_and_play(env, bag, out, play_args, timeout_s=40, record_args=("-a", "--quiet")):
+    recorder = subprocess.Popen(CLI + ["record", *record_args, "-o", str(out)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         player = subprocess.run(CLI + ["play", str(bag), "--quiet", "--wait-for-subscribers", "15"] + play_args,

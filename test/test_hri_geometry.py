@@ -11,7 +11,7 @@ import torch
 from muc_ros.body import load_body_model
 from muc_ros.geometry.hri import (M, _rot, body_frame, euler_intrinsic, hips_mid_point, human_joint_names,
                                   human_joint_positions, twist)
-from muc_ros.geometry.rotations import axis_angle_to_matrix_np, matrix_to_axis_angle_np
+from muc_ros.geometry.rotations import axis_angle_to_matrix_np, matrix_to_axis_angle_np, matrix_to_quaternion_np
 
 NAMES = human_joint_names("b1")
 
@@ -43,9 +43,14 @@ def test_euler_decomposition_round_trips_and_survives_gimbal_lock(axes):
 
 
 def test_twist_about_an_axis_ignores_the_swing():
-    assert twist(_rot(1, 0.7), 1) == pytest.approx(0.7)
-    assert twist(_rot(1, -2.0), 1) == pytest.approx(-2.0)
-    assert twist(_rot(0, 0.9), 1) == pytest.approx(0.0, abs=1e-12)
+    for axis in (0, 1, 2):
+        assert twist(_rot(axis, 0.7), axis) == pytest.approx(0.7)
+        assert twist(_rot(axis, -2.0), axis) == pytest.approx(-2.0)
+        assert twist(_rot((axis + 1) % 3, 0.9), axis) == pytest.approx(0.0, abs=1e-12)
+    # a swing after the twist leaves the twist angle as the quaternion's (w >= 0) says
+    r = _rot(1, 0.5) @ _rot(0, 0.4)
+    w, x, y, z = matrix_to_quaternion_np(r)
+    assert twist(r, 1) == pytest.approx(2 * np.arctan2(y, w))
 
 
 def test_names_follow_human_description_with_the_body_id():
@@ -103,9 +108,10 @@ def test_body_frame_at_the_hips_with_x_forward_and_z_up():
                 transl=torch.tensor(transl[None], dtype=torch.float32))
     joints = out.joints[0].numpy().astype(np.float64)
     rest = (model.j_template + (torch.tensor(betas) @ model.j_shape_dirs[:10]).reshape(-1, 3))[:3].numpy()
-    mid = hips_mid_point(orient, transl, rest)
+    root = axis_angle_to_matrix_np(orient)
+    mid = hips_mid_point(root, transl, rest)
     np.testing.assert_allclose(mid, 0.5 * (joints[1] + joints[2]), atol=1e-5)
-    rotation, origin = body_frame(orient, mid)
+    rotation, origin = body_frame(root, mid)
     np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
     up = joints[15] - joints[0]  # pelvis to head: along the frame's z
     assert np.dot(rotation[:, 2], up / np.linalg.norm(up)) > 0.9

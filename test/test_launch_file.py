@@ -111,3 +111,12 @@ def test_a_bad_use_sim_time_is_refused_with_its_name(launch_module):
     with pytest.raises(ValueError, match="use_sim_time: got 'yes'"):
         nodes_for(launch_module, use_sim_time="yes")
 
+
+
+def test_muc_ros_run_takes_the_outer_namespace_out_of_the_forwarded_arguments():
+    from muc_ros.ros.bringup import split_namespace
+
+    assert split_namespace(["--ros-args", "-r", "__ns:=/robot1", "-p", "use_sim_time:=true"]) == (
+        "/robot1", ["--ros-args", "-p", "use_sim_time:=true"])
+    assert split_namespace(["--ros-args", "--remap", "__ns:=/r"]) == ("/r", [])
+    assert split_namespace(["--ros-args", "-r", "fused_body:=body"]) == ("", ["--ros-args", "-r", "fused_body:=body"])

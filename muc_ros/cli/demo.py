@@ -167,7 +167,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"  {sheet.name}      each camera with its own mesh and JRN weights, and the fused body")
     print("  demo_metrics.md        the error table above")
     print("Next: `muc-ros bag play " + str(fused_bag) + "` into RViz (fixed frame cam0_optical_frame, topic /markers);")
-    print("      `muc-ros run --config muc_ros/config/muc.yaml` for the live graph; README.md has the five-minute tour.")
+    print("      `muc-ros run` for the live graph; README.md has the five-minute tour.")
     return 0
 
 

@@ -24,6 +24,7 @@ import numpy as np
 
 from muc_ros.core.diagnostics import NodeStats
 from muc_ros.geometry.hri import body_frame, hips_mid_point, human_joint_names, human_joint_positions, quaternion_wxyz
+from muc_ros.geometry.rotations import axis_angle_to_matrix_np
 from muc_ros.geometry.types import FusedBody
 
 #: betas (NB,) -> rest positions (3, 3) of the pelvis, left hip and right hip, metres (the body model's)
@@ -45,8 +46,8 @@ class HumanOutputs:
     parent: str
     translation: np.ndarray     # (3,) metres, the hips' mid point in `parent`
     rotation_wxyz: np.ndarray   # (4,) body axes (x forward, z up) in `parent`
-    joint_names: List[str]
-    joint_positions: np.ndarray  # (20,) radians
+    joint_names: List[str]       # empty without joints=True
+    joint_positions: np.ndarray  # (20,) radians, or (0,)
 
     @property
     def child(self) -> str:
@@ -56,12 +57,15 @@ class HumanOutputs:
 class HumanBodies:
     """Turns fused bodies into HumanOutputs and keeps the body id (see the module docstring).
 
-    reference_camera() -> the configured reference camera id (the core's, once known)."""
+    reference_camera() -> the configured reference camera id (the core's, once known); joints: compute
+    the joint states too (hri.enabled; about 1 ms a body, so only when someone publishes them)."""
 
     def __init__(self, hip_rest: HipRest, reference_camera: Callable[[], str], stats: NodeStats,
-                 warn: Callable[[str, str], None], lost_after_ns: int, new_id: Callable[[], str] = new_body_id):
+                 warn: Callable[[str, str], None], lost_after_ns: int, joints: bool = True,
+                 new_id: Callable[[], str] = new_body_id):
         self.hip_rest, self.reference_camera, self.stats, self.warn = hip_rest, reference_camera, stats, warn
         self.lost_after_ns = lost_after_ns
+        self.joints = joints
         self.new_id = new_id
         self.body_id: Optional[str] = None
         self._last_seen_ns = 0   # node clock
@@ -78,10 +82,12 @@ class HumanBodies:
             return None
         body_id = self._track(body.stamp_ns, now_ns)
         p = body.params
-        rotation, origin = body_frame(p.global_orient, hips_mid_point(p.global_orient, p.transl, self.hip_rest(p.betas)))
+        root = axis_angle_to_matrix_np(p.global_orient)
+        rotation, origin = body_frame(root, hips_mid_point(root, p.transl, self.hip_rest(p.betas)))
         return HumanOutputs(stamp_ns=body.stamp_ns, body_id=body_id, parent=body.frame_id, translation=origin,
-                            rotation_wxyz=quaternion_wxyz(rotation), joint_names=human_joint_names(body_id),
-                            joint_positions=human_joint_positions(p.body_pose))
+                            rotation_wxyz=quaternion_wxyz(rotation),
+                            joint_names=human_joint_names(body_id) if self.joints else [],
+                            joint_positions=human_joint_positions(p.body_pose) if self.joints else np.zeros(0))
 
     def _track(self, stamp_ns: int, now_ns: int) -> str:
         lost = (self.body_id is None or now_ns - self._last_seen_ns > self.lost_after_ns

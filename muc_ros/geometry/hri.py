@@ -43,19 +43,20 @@ def _rot(axis: int, angle: float) -> np.ndarray:
     return r
 
 
-def body_frame(global_orient: np.ndarray, hips_mid: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+def body_frame(root: np.ndarray, hips_mid: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """(rotation (3, 3), origin (3,)) of body_<id> in the body's frame: REP axes at the hips' mid point.
 
-    global_orient (3,) axis-angle, radians; hips_mid (3,) metres, the posed mid point of the hips."""
-    return axis_angle_to_matrix_np(global_orient) @ M, np.asarray(hips_mid, np.float64)
+    root (3, 3): the global orientation as a matrix; hips_mid (3,) metres, the posed mid point of the hips."""
+    return np.asarray(root, np.float64) @ M, np.asarray(hips_mid, np.float64)
 
 
-def hips_mid_point(global_orient: np.ndarray, transl: np.ndarray, rest: np.ndarray) -> np.ndarray:
-    """The posed mid point of the hips (3,), metres, from the rest joints `rest` (3, 3): pelvis, left and
-    right hip for the body's betas. The hips are children of the root: posed = R (J - J_pelvis) + J_pelvis + t."""
+def hips_mid_point(root: np.ndarray, transl: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """The posed mid point of the hips (3,), metres, from the global orientation matrix `root` (3, 3) and the
+    rest joints `rest` (3, 3): pelvis, left and right hip for the body's betas. The hips are children of
+    the root: posed = R (J - J_pelvis) + J_pelvis + t."""
     rest = np.asarray(rest, np.float64)
     mid = 0.5 * (rest[1] + rest[2])
-    return axis_angle_to_matrix_np(global_orient) @ (mid - rest[0]) + rest[0] + np.asarray(transl, np.float64)
+    return np.asarray(root, np.float64) @ (mid - rest[0]) + rest[0] + np.asarray(transl, np.float64)
 
 
 def quaternion_wxyz(rotation: np.ndarray) -> np.ndarray:
@@ -86,18 +87,20 @@ def euler_intrinsic(rotation: np.ndarray, axes: Tuple[int, int, int]) -> Tuple[f
 
 
 def twist(rotation: np.ndarray, axis: int) -> float:
-    """The angle (radians, in (-pi, pi]) of the rotation's twist about a coordinate axis (swing-twist)."""
-    q = matrix_to_quaternion_np(rotation)
-    if q[0] < 0:  # q and -q are the same rotation; w >= 0 keeps the angle in (-pi, pi]
-        q = -q
-    return 2.0 * math.atan2(q[1 + axis], q[0])
+    """The angle (radians, in (-pi, pi]) of the rotation's twist about a coordinate axis (swing-twist).
+
+    With the quaternion (w, v) taken with w >= 0, the twist is 2 atan2(v_axis, w); as w = sqrt(1 + tr R) / 2
+    and v = vee(R - R^T) / (4 w), that is 2 atan2(vee(R - R^T)_axis, 1 + tr R), straight from the matrix."""
+    r = np.asarray(rotation, np.float64)
+    i, j = [(2, 1), (0, 2), (1, 0)][axis]
+    return 2.0 * math.atan2(r[i, j] - r[j, i], 1.0 + np.trace(r))
 
 
-def _rep(body_pose: np.ndarray, *joints: int) -> np.ndarray:
-    """Product of the joints' local rotations (parent to child), in REP axes."""
+def _rep(local: np.ndarray, *joints: int) -> np.ndarray:
+    """Product of the joints' local rotations (parent to child), in REP axes; local (21, 3, 3) = body_pose's."""
     r = np.eye(3)
     for joint in joints:
-        r = r @ axis_angle_to_matrix_np(body_pose[joint - 1])
+        r = r @ local[joint - 1]
     return M.T @ r @ M
 
 
@@ -122,7 +125,7 @@ def human_joint_positions(body_pose: Sequence[float]) -> np.ndarray:
     """(20,) joint angles, radians, of human_description for an SMPL-X body_pose ((21, 3) or (63,)
     axis-angle, radians), in the order of human_joint_names. Each URDF joint turns about a signed
     coordinate axis of its link (the xacro's <axis>, mirrored for the right side), hence the signs."""
-    pose = np.asarray(body_pose, np.float64).reshape(21, 3)
+    pose = axis_angle_to_matrix_np(np.asarray(body_pose, np.float64).reshape(21, 3))  # one call for the 21 joints
     out = [twist(_rep(pose, SPINE1, SPINE2, SPINE3), _Y)]             # waist: axis +y
     a_r, a_y, a_p = euler_intrinsic(_rep(pose, NECK, HEAD), (_X, _Z, _Y))
     out += [a_r, a_y, -a_p]                                            # head: +x, +z, -y

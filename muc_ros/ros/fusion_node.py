@@ -67,7 +67,8 @@ class FusionNode(Node):
         self._humans = None
         if values["tf.enabled"] or values["hri.enabled"]:
             self._humans = HumanBodies(hip_rest_of(body_model), lambda: self.core.reference_camera, self.core.stats,
-                                       warn, lost_after_ns=int(values["hri.lost_after"] * 1e9))
+                                       warn, lost_after_ns=int(values["hri.lost_after"] * 1e9),
+                                       joints=values["hri.enabled"])
         self._pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS) if values["tf.enabled"] else None
         self._pub_tracked = (self.create_publisher(IdsList, "/humans/bodies/tracked", 10) if values["hri.enabled"]
                              else None)
