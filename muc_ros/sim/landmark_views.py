@@ -7,9 +7,11 @@ real backend.
 
 Per camera, from the true body (its 127 smplx joints, topology.SMPLX_JOINT_OF_LANDMARK):
 - world landmarks: the true points in the camera axes, hip-centred, plus N(0, s^2) with
-  s = world_sigma_m (1 + occlusion_gain o) and depth_gain x that along the optical axis
-  (single-view depth is the weakest direction), o = the anchor joint's self-occlusion;
-- image landmarks: the projection plus N(0, (image_sigma x body box size (1 + occlusion_gain o))^2);
+  s = world_sigma_m (1 + occlusion_gain o) d and depth_gain x that along the optical axis
+  (single-view depth is the weakest direction), o = the anchor joint's self-occlusion, d a hidden
+  difficulty (log-normal, mean 1, per view x per landmark: view_difficulty_sigma,
+  landmark_difficulty_sigma) that no visibility or other cue sees;
+- image landmarks: the projection plus N(0, (image_sigma x body box size (1 + occlusion_gain o) d)^2);
 - visibility: (1 - o) x (face landmarks) how frontal the face is, plus N(0, 0.1^2), clipped;
   presence: inside the image;
 - gross failures (probability gross_prob per view): left and right limbs swapped, MediaPipe's most
@@ -57,6 +59,7 @@ from muc_ros.encoder.landmarks.topology import (
 )
 from muc_ros.geometry.cameras import Camera
 from muc_ros.geometry.types import ViewEstimate
+from muc_ros.sim.noise import log_normal
 from muc_ros.sim.observation import face_forward
 from muc_ros.sim.occlusion import joint_occlusion
 
@@ -78,6 +81,8 @@ class LandmarkNoise:
     depth_gain: float = 2.0
     image_sigma: float = 0.012
     occlusion_gain: float = 2.0
+    view_difficulty_sigma: float = 0.3
+    landmark_difficulty_sigma: float = 0.3
     visibility_sigma: float = 0.1
     gross_prob: float = 0.04
     hand_sigma: float = 0.03
@@ -101,7 +106,8 @@ class LandmarkNoise:
     @classmethod
     def clean(cls) -> "LandmarkNoise":
         return cls(world_sigma_m=0.0, image_sigma=0.0, visibility_sigma=0.0, gross_prob=0.0, hand_sigma=0.0,
-                   face_sigma=0.0, part_shape_sigma_m=0.0, part_miss=0.0)
+                   face_sigma=0.0, part_shape_sigma_m=0.0, part_miss=0.0, view_difficulty_sigma=0.0,
+                   landmark_difficulty_sigma=0.0)
 
 
 def _ramp(x: float, lo: float, hi: float) -> float:
@@ -173,7 +179,9 @@ def synthetic_landmarks(joints_world: np.ndarray, skinned_world: np.ndarray, cam
         if mirrored[-1]:
             pc = pc[_MIRROR]
         hips = pc[[LEFT_HIP, RIGHT_HIP]].mean(0)
-        grow = (1.0 + noise.occlusion_gain * occ)[:, None]
+        hidden = log_normal(rng, noise.view_difficulty_sigma) * log_normal(rng, noise.landmark_difficulty_sigma,
+                                                                            len(occ))
+        grow = ((1.0 + noise.occlusion_gain * occ) * hidden)[:, None]
         spread = noise.world_sigma_m * grow * np.array([1.0, 1.0, noise.depth_gain])
         world = pc - hips + rng.normal(0.0, 1.0, pc.shape) * spread
         uv = cam.project(pc)

@@ -154,7 +154,8 @@ class ViewConditions:
     joint_difficulty: np.ndarray
 
 
-def _log_normal(rng: np.random.Generator, sigma: float, size=None):
+def log_normal(rng: np.random.Generator, sigma: float, size=None):
+    """Log-normal factors with mean 1 and log-std sigma (a float, or an array of `size`)."""
     return np.exp(rng.normal(0.0, 1.0, size) * sigma - 0.5 * sigma * sigma)
 
 
@@ -162,8 +163,8 @@ def draw_conditions(model: NoiseModel, rng: np.random.Generator) -> ViewConditio
     """Blur and hidden difficulty of one view (a fixed number of draws from `rng`)."""
     blurred, strong, light = rng.random(3)
     blur = 0.4 + 0.6 * strong if blurred < model.blur_prob else 0.25 * light
-    return ViewConditions(blur=float(blur), difficulty=float(_log_normal(rng, model.view_difficulty_sigma)),
-                          joint_difficulty=_log_normal(rng, model.joint_difficulty_sigma, NUM_FUSED_JOINTS))
+    return ViewConditions(blur=float(blur), difficulty=float(log_normal(rng, model.view_difficulty_sigma)),
+                          joint_difficulty=log_normal(rng, model.joint_difficulty_sigma, NUM_FUSED_JOINTS))
 
 
 @dataclass
