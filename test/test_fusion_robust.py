@@ -8,7 +8,13 @@ import torch
 from muc_ros.fusion.baselines import BASELINES, baseline_fusion, confidence_weights
 from muc_ros.fusion.robust import chordal_mean, chordal_median, leave_one_out_consensus, weighted_median
 from muc_ros.fusion.symmetry import LIMB_JOINTS, MIRROR_INDEX, mirror_pose
-from muc_ros.geometry.rotations import axis_angle_to_matrix, geodesic_angle, rotation_angle
+from muc_ros.geometry.rotations import (
+    axis_angle_to_matrix,
+    axis_angle_to_quaternion,
+    geodesic_angle,
+    quaternion_to_matrix,
+    rotation_angle,
+)
 
 
 def _views(b=16, v=4, j=5, spread=0.05, seed=0):
@@ -86,6 +92,20 @@ def test_leave_one_out_consensus_names_the_view_that_disagrees():
     assert float(c.distance[1, 2:].abs().max()) == 0.0  # masked: no distance, not valid
     alone = leave_one_out_consensus(rot[:1], torch.tensor([[True, False, False, False]]))
     assert not bool(alone.valid.any())
+
+
+def test_quaternions_and_matrices_give_the_same_statistics():
+    _, aa = _views(b=3, v=4, j=6)
+    mask = torch.tensor([[True] * 4, [True, True, True, False], [True, False, True, False]])
+    by_matrix = leave_one_out_consensus(axis_angle_to_matrix(aa), mask)
+    by_quaternion = leave_one_out_consensus(axis_angle_to_quaternion(aa), mask)
+    assert torch.allclose(by_matrix.distance, by_quaternion.distance, atol=1e-9)
+    assert torch.allclose(by_matrix.rotation, by_quaternion.rotation, atol=1e-9)
+    weights = mask[..., None].expand(-1, -1, 6).double()
+    median = chordal_median(axis_angle_to_quaternion(aa), weights).rotation
+    assert median.shape == (3, 6, 4)
+    assert torch.allclose(quaternion_to_matrix(median), chordal_median(axis_angle_to_matrix(aa), weights).rotation,
+                          atol=1e-9)
 
 
 def test_weighted_median_matches_numpy():

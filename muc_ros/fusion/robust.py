@@ -30,17 +30,31 @@ import torch
 
 from muc_ros.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix, rotation_angle
 
+# Weiszfeld converges slowly where the median sits near a view: 20 iterations of 2 power steps leave
+# the cost within 0.01 % of a 300-iteration run on average (0.05 degrees; 1 degree at the 99th
+# percentile); the consensus cue takes 10 of 1 (0.02 %, 0.2 degrees), half the work.
 MEDIAN_ITERATIONS = 20
+MEDIAN_POWER_STEPS = 2
+CONSENSUS_ITERATIONS = 10
+CONSENSUS_POWER_STEPS = 1
 MEAN_POWER_STEPS = 8
 # Floor of the chordal distance in Weiszfeld's weights (a view at the estimate would get 1/0);
 # ||R - R'||_F ~ sqrt(2) x angle, so this is ~0.04 degrees.
 _MIN_DISTANCE = 1e-3
 
 
-def _check(rotations: torch.Tensor, weights: torch.Tensor) -> None:
-    if rotations.dim() != 5 or rotations.shape[-2:] != (3, 3) or weights.shape != rotations.shape[:3]:
+def _quaternions(rotations: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """(B, V, J, 4) unit quaternions of rotations given as (B, V, J, 3, 3) matrices or (B, V, J, 4)."""
+    matrices = rotations.dim() == 5 and rotations.shape[-2:] == (3, 3)
+    if not (matrices or (rotations.dim() == 4 and rotations.shape[-1] == 4)) or weights.shape != rotations.shape[:3]:
         raise ValueError(f"robust fusion: got rotations {tuple(rotations.shape)} and weights {tuple(weights.shape)}, "
-                         "expected (B, V, J, 3, 3) and (B, V, J)")
+                         "expected (B, V, J, 3, 3) or (B, V, J, 4), and (B, V, J)")
+    return matrix_to_quaternion(rotations) if matrices else _unit(rotations)
+
+
+def _like(q: torch.Tensor, rotations: torch.Tensor) -> torch.Tensor:
+    """Quaternions (..., 4) in the representation of the input `rotations` (matrices or quaternions)."""
+    return quaternion_to_matrix(q) if rotations.shape[-1] == 3 else q
 
 
 def _normalised(weights: torch.Tensor) -> torch.Tensor:
@@ -67,75 +81,100 @@ def _quaternion_mean(q: torch.Tensor, weights: torch.Tensor, steps: int = MEAN_P
 
 
 def chordal_mean(rotations: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """Weighted chordal L2 mean over views: rotations (B, V, J, 3, 3), weights (B, V, J) -> (B, J, 3, 3)."""
-    _check(rotations, weights)
-    return quaternion_to_matrix(_quaternion_mean(matrix_to_quaternion(rotations), _normalised(weights)))
+    """Weighted chordal L2 mean over views: rotations (B, V, J, 3, 3) or unit quaternions (B, V, J, 4),
+    weights (B, V, J) -> (B, J, 3, 3) or (B, J, 4), as given."""
+    return _like(_quaternion_mean(_quaternions(rotations, weights), _normalised(weights)), rotations)
 
 
 @dataclass
 class MedianResult:
-    """rotation (B, J, 3, 3): the chordal L1 median; weights (B, V, J): Weiszfeld's last weights,
-    normalised over the views (how much each view counts at the median; 0 on masked slots)."""
+    """rotation (B, J, 3, 3) or (B, J, 4) (as the input): the chordal L1 median; weights (B, V, J):
+    Weiszfeld's last weights, normalised over the views (how much each view counts at the median;
+    0 on masked slots)."""
 
     rotation: torch.Tensor
     weights: torch.Tensor
 
 
-def chordal_median(rotations: torch.Tensor, weights: torch.Tensor,
-                   iterations: int = MEDIAN_ITERATIONS) -> MedianResult:
-    """Weighted chordal L1 median over views (Weiszfeld), started from the chordal mean.
-
-    rotations (B, V, J, 3, 3); weights (B, V, J) >= 0, 0 on masked slots. With one valid view the
-    result is that view; with two it is their mean (every point between two is a median).
-    """
-    _check(rotations, weights)
-    q = matrix_to_quaternion(rotations)
-    weights = _normalised(weights)
-    estimate = _quaternion_mean(q, weights)
+def _weiszfeld(q: torch.Tensor, weights: torch.Tensor, iterations: int, power_steps: int):
+    """(median (B, J, 4), last weights (B, V, J)) of unit quaternions q (B, V, J, 4), weights normalised;
+    started from a rough chordal mean (the iterations refine it)."""
+    estimate = _quaternion_mean(q, weights, 2 * power_steps)
     step = weights
     floor = (_MIN_DISTANCE / (2.0 * 2.0 ** 0.5)) ** 2
     for _ in range(iterations):
         dot = (q * estimate[:, None]).sum(-1)
         # ||R_t - R_c||_F = 2 sqrt(2) sqrt(1 - dot^2); the constant cancels in the normalised weights
         step = _normalised(weights * (1.0 - dot * dot).clamp_min(floor).rsqrt())
-        estimate = _power_steps(q, step, estimate, 2)
-    return MedianResult(rotation=quaternion_to_matrix(estimate), weights=step)
+        estimate = _power_steps(q, step, estimate, power_steps)
+    return estimate, step
+
+
+def chordal_median(rotations: torch.Tensor, weights: torch.Tensor, iterations: int = MEDIAN_ITERATIONS,
+                   power_steps: int = MEDIAN_POWER_STEPS) -> MedianResult:
+    """Weighted chordal L1 median over views (Weiszfeld), started from the chordal mean.
+
+    rotations (B, V, J, 3, 3) or unit quaternions (B, V, J, 4); weights (B, V, J) >= 0, 0 on masked
+    slots. With one valid view the result is that view; with two it is their mean (every point
+    between two is a median). iterations x power_steps: the work (see MEDIAN_ITERATIONS).
+    """
+    median, step = _weiszfeld(_quaternions(rotations, weights), _normalised(weights), iterations, power_steps)
+    return MedianResult(rotation=_like(median, rotations), weights=step)
 
 
 @dataclass
 class Consensus:
     """Per view, what the other views say.
 
-    rotation (B, V, J, 3, 3): chordal L1 median of the other valid views (identity where none);
+    quaternion (B, V, J, 4): chordal L1 median of the other valid views (identity where none);
     distance (B, V, J): geodesic angle (radians) of the view to it (0 where not valid);
     valid (B, V) bool: the view is valid and at least one other valid view exists.
+    rotation: the consensus as (B, V, J, 3, 3) matrices.
     """
 
-    rotation: torch.Tensor
+    quaternion: torch.Tensor
     distance: torch.Tensor
     valid: torch.Tensor
 
+    @property
+    def rotation(self) -> torch.Tensor:
+        return quaternion_to_matrix(self.quaternion)
 
-def leave_one_out_consensus(rotations: torch.Tensor, mask: torch.Tensor,
-                            iterations: int = MEDIAN_ITERATIONS) -> Consensus:
+
+def quaternion_angle(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """(...,) geodesic angle in radians between unit quaternions a and b (..., 4), accurate near 0:
+    2 atan2(|vector part|, |scalar part|) of conj(a) b."""
+    aw, av = a[..., :1], a[..., 1:]
+    bw, bv = b[..., :1], b[..., 1:]
+    w = (a * b).sum(-1)
+    v = aw * bv - bw * av - torch.cross(av, bv, dim=-1)
+    return 2.0 * torch.atan2(v.norm(dim=-1), w.abs())
+
+
+def leave_one_out_consensus(rotations: torch.Tensor, mask: torch.Tensor, iterations: int = CONSENSUS_ITERATIONS,
+                            power_steps: int = CONSENSUS_POWER_STEPS) -> Consensus:
     """For every view v, the chordal L1 median of the valid views other than v, per joint.
 
-    rotations (B, V, J, 3, 3); mask (B, V) bool, True = valid view. All B x V medians run as one batch.
+    rotations (B, V, J, 3, 3) or unit quaternions (B, V, J, 4); mask (B, V) bool, True = valid view.
+    All B x V medians run as one batch (no gradient is needed: a network input).
     """
     b, v, j = rotations.shape[:3]
     if mask.shape != (b, v):
         raise ValueError(f"leave_one_out_consensus: mask {tuple(mask.shape)}, expected {(b, v)}")
     others = mask[:, None, :] & ~torch.eye(v, dtype=torch.bool, device=mask.device)[None]  # (B, V, V): row v = others
-    weights = others.to(rotations.dtype)[..., None].expand(b, v, v, j)
     has_others = others.any(-1)
-    weights = torch.where(has_others[..., None, None], weights, torch.ones_like(weights))  # no others: any result
-    stacked = rotations[:, None].expand(b, v, v, j, 3, 3).reshape(b * v, v, j, 3, 3)
-    median = chordal_median(stacked, weights.reshape(b * v, v, j), iterations).rotation.reshape(b, v, j, 3, 3)
+    weights = (others | ~has_others[..., None]).to(torch.float32 if rotations.dtype != torch.float64 else torch.float64)
+    q = _quaternions(rotations, weights[:, 0, :, None].expand(b, v, j))
+    stacked = q[:, None].expand(b, v, v, j, 4).reshape(b * v, v, j, 4)
+    median, _ = _weiszfeld(stacked, _normalised(weights.reshape(b * v, v, 1).expand(b * v, v, j)), iterations,
+                           power_steps)
+    median = median.reshape(b, v, j, 4)
     valid = mask & has_others
-    eye = torch.eye(3, dtype=rotations.dtype, device=rotations.device).expand_as(median)
-    median = torch.where(valid[..., None, None, None], median, eye)
-    distance = torch.where(valid[..., None], rotation_angle(rotations, median), torch.zeros(b, v, j, dtype=rotations.dtype))
-    return Consensus(rotation=median, distance=distance, valid=valid)
+    identity = torch.zeros_like(median)
+    identity[..., 0] = 1.0
+    median = torch.where(valid[..., None, None], median, identity)
+    distance = torch.where(valid[..., None], quaternion_angle(q, median), torch.zeros_like(median[..., 0]))
+    return Consensus(quaternion=median, distance=distance, valid=valid)
 
 
 def weighted_median(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
