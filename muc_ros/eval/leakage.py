@@ -10,24 +10,25 @@ small model to exactly what the JRN sees of one view and one joint,
     y = log max(geodesic error of the view's joint rotation against the truth, 1 mrad)
 
 on part of the samples and scores it on the others (split by sample, so no view's cues are seen in
-both). The model is a random-feature network (512 fixed ReLU features of the standardised inputs
-plus the inputs themselves, ridge-regressed; closed form, deterministic, well under a second).
+both). The model is a random-feature network (256 fixed ReLU features of the standardised inputs
+plus the inputs themselves, ridge-regressed with the ridge picked on held-out training samples;
+closed form, deterministic, about a second). A trained two-layer MLP (128 units, Adam, best epoch)
+scores within 0.04 of it on both simulators below.
 
 R^2 is measured *beyond the joint identity*: against per-joint mean log errors, since which joint
 it is (hands err more than the spine) is no leak. oracle_r2 is the same score for the simulator's
 own per-joint log sigma as the only input: what knowing the noise level exactly would give.
 
-Ceiling (LEAKAGE_CEILING = 0.45). Even a model that knew sigma exactly could not reach R^2 = 1: the
-log of the norm of one 3-D Gaussian draw has variance psi'(3/2)/4 = 0.23 whatever sigma is, and the
-honest simulator adds a hidden per-view and per-joint difficulty (log-normal, no cue sees it) and
-structured failures whose size depends on the pose, not on any cue. What cues legitimately predict
-is the part of the error caused by what the image shows: size in pixels, noisy occlusion, blur,
-truncation, facing. On sim-noise-2 the probe measures R^2 = 0.27-0.30 and the oracle 0.52; an
-encoder whose features predicted its own error better than that would be better calibrated than
-published single-view uncertainty estimates (errors and predicted uncertainty typically correlate
-0.3-0.6, i.e. R^2 0.1-0.35). The ceiling leaves room for the cues' legitimate share and a
-sampling margin; the simulator of before (blur drawn from the gross flag, true occlusion +-0.15,
-true out-of-image flags) scores 0.56 on this probe and fails it.
+Ceiling (LEAKAGE_CEILING = 0.30). No input can reach R^2 = 1: the log of the norm of one 3-D
+Gaussian draw has variance psi'(3/2)/4 = 0.23 whatever sigma is, so even the true sigma scores only
+about 0.5. What cues may legitimately predict is the part of the error that the image causes: size
+in pixels, occlusion, blur, truncation, facing. On sim-noise-2 the probe on those causes *exactly*
+(noise-free geometry and blur, the best any image reader could do) scores 0.23; the tokens, which
+see them through observation noise, score 0.09-0.19 (40 to 400 samples); the true sigma 0.50-0.54.
+The rest is the hidden per-view and per-joint difficulty and the structured failures, which no cue
+sees. The ceiling sits above the exact causes' 0.23 by a sampling margin for small test sets; the
+simulator before sim-noise-2 (blur drawn from the gross flag, true occlusion +-0.15, true
+out-of-image flags, full-skeleton size) scores 0.38-0.43 and fails it.
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ import os
 from typing import Dict, List, Optional
 
 from muc_ros.eval.benchmark import METRICS, method_order
+from muc_ros.fusion.baselines import BASELINES
 
 _LABELS = {"pa_mpjpe": "PA-MPJPE", "mpjpe": "MPJPE", "pa_mpvpe": "PA-MPVPE", "pa_mpvpe_hands": "PA-MPVPE hands",
            "pa_mpvpe_face": "PA-MPVPE face", "body_geodesic_deg": "body geodesic (deg)"}
@@ -52,17 +53,21 @@ def plot(results: Dict[str, Dict[str, Dict[str, float]]], path: str) -> None:
     import matplotlib.pyplot as plt
 
     ks = sorted(results, key=int)
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    methods = method_order(results)
+    colors = plt.get_cmap("tab20")(range(len(methods)))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
     for ax, metric in zip(axes, ("pa_mpjpe", "pa_mpvpe", "body_geodesic_deg")):
-        for m in method_order(results):
+        for m, color in zip(methods, colors):
             xs = [int(k) for k in ks if m in results[k]]
-            ax.plot(xs, [results[str(k)][m][metric] for k in xs], marker="o", label=m)
+            style = "--" if m in BASELINES else ":" if m in ("single", "best_single", "oracle") else "-"
+            ax.plot(xs, [results[str(k)][m][metric] for k in xs], style, marker="o", color=color, label=m)
         ax.set_xlabel("number of cameras")
         ax.set_ylabel(_LABELS[metric] if metric == "body_geodesic_deg" else f"{_LABELS[metric]} (mm)")
         ax.set_xticks([int(k) for k in ks])
         ax.grid(alpha=0.3)
-    axes[0].legend()
-    fig.suptitle("muc_ros fusion on the synthetic test set")
+    axes[-1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8)
+    fig.suptitle("muc_ros fusion on the synthetic test set (dashed: baselines without learning; dotted: single views, "
+                 "oracle)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
