@@ -42,7 +42,7 @@ from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, M
                           MetadataIndex, Schema, Statistics, SummaryOffset)
 from mcap.stream_reader import CRCValidationError, StreamReader, get_chunk_data_stream
 
-from muc_ros.bag.io import BagError
+from muc_ros.bag.errors import BagError
 
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")  # opcode, length

@@ -16,8 +16,6 @@ import time
 from pathlib import Path
 from typing import Dict, List
 
-from muc_ros.bag import convert as C
-from muc_ros.bag.io import BagReader
 from muc_ros.cli.options import add_threads_option, set_threads
 from muc_ros.geometry.types import FUSION_MODES
 
@@ -86,6 +84,8 @@ def sheet_rows(rows: Dict[str, Dict[str, float]], cameras: int) -> Dict[str, Dic
 def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
                   errors: Dict[str, Dict[str, float]]) -> Path:
     """Contact sheet of the middle fused frame (see muc_ros.eval.contact_sheet)."""
+    from muc_ros.bag import convert as C
+    from muc_ros.bag.io import BagReader
     from muc_ros.eval.contact_sheet import CameraPanel, write_contact_sheet
 
     with BagReader(fused_bag) as reader:
@@ -167,7 +167,7 @@ def run_demo(args: argparse.Namespace) -> int:
     print(f"  {sheet.name}      each camera with its own mesh and JRN weights, and the fused body")
     print("  demo_metrics.md        the error table above")
     print("Next: `muc-ros bag play " + str(fused_bag) + "` into RViz (fixed frame cam0_optical_frame, topic /markers);")
-    print("      `muc-ros run --config muc_ros/config/muc.yaml` for the live graph; README.md has the five-minute tour.")
+    print("      `muc-ros run` for the live graph; README.md has the five-minute tour.")
     return 0
 
 
