@@ -195,6 +195,26 @@ class ApproximateTimeSynchronizer:
         with self._lock:
             return sum(len(q) + len(p) for q, p in zip(self._queues, self._past))
 
+    def reconfigured(self, slop_ns: int, queue_size: int, min_views: int, max_wait_ns: Optional[int],
+                     inter_message_lower_bound_ns: Union[int, Sequence[int]] = 0) -> "ApproximateTimeSynchronizer":
+        """A synchroniser with these settings (same inputs, callback, age penalty) that carries on
+        from this one: it holds this one's pending messages (offered again in stamp order, so a
+        smaller queue_size drops the oldest as queue_full), refuses the stamps this one would refuse
+        (duplicate, backwards, late) and keeps counting into the same drop counters. Sets that the
+        new settings complete go out at once. This one must not be used afterwards."""
+        new = ApproximateTimeSynchronizer(self.input_names, slop_ns, queue_size, min_views, max_wait_ns, self.callback,
+                                          inter_message_lower_bound_ns, self.age_penalty, self.on_error)
+        with self._lock:
+            new.drops, new.partial_sets, new.callback_errors = self.drops, self.partial_sets, self.callback_errors
+            held = sorted(((e.stamp, i, e) for i in range(len(self._queues)) for e in [*self._past[i], *self._queues[i]]),
+                          key=lambda t: (t[0], t[1]))
+            with new._lock:
+                for _, i, entry in held:
+                    new._add_entry(i, entry)
+                new._last_stamp, new._late_before = list(self._last_stamp), list(self._late_before)
+        new._deliver()
+        return new
+
     # --- message_filters ApproximateTime policy ----------------------------------------------------
 
     def _all_non_empty(self, active: Sequence[int]) -> bool:

@@ -15,7 +15,8 @@ from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagError, BagReader, BagWriter
 from muc_ros.cli.main import main
 from muc_ros.core.params import ParameterError
-from muc_ros.core.replay import load_params_file, replay_bag
+from muc_ros.core.param_file import node_parameters
+from muc_ros.core.replay import replay_bag
 from muc_ros.sim.sim_bag import write_sim_bag
 
 SEED = 2
@@ -236,14 +237,43 @@ def test_a_failed_write_stops_replay_and_leaves_no_output(tmp_path, views_bag, p
 
 
 def test_params_file_and_unknown_parameter(tmp_path, views_bag, pipeline):
-    (tmp_path / "p.yaml").write_text("/**:\n  ros__parameters:\n    slop: 0.001\n"
+    (tmp_path / "p.yaml").write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n    slop: 0.001\n"
                                      "fusion_node:\n  ros__parameters:\n    smoothing:\n      enabled: true\n")
-    params = load_params_file(tmp_path / "p.yaml")
-    assert params == {"slop": 0.001, "smoothing.enabled": True}
+    params = node_parameters(tmp_path / "p.yaml", "/fusion_node")
+    assert params == {"use_sim_time": True, "slop": 0.001, "smoothing.enabled": True}
     result = replay_bag(views_bag, tmp_path / "smooth", pipeline=pipeline, params=params)
     assert result.fused == 6
     with pytest.raises(ParameterError, match="parameter 'no_such_thing'"):
         replay_bag(views_bag, tmp_path / "x", pipeline=pipeline, params={"no_such_thing": 1})
+
+
+@pytest.mark.parametrize("param, words", [
+    ("smoothing.enabled:='false'", "parameter 'smoothing.enabled': got 'false' (a string), allowed: true or false"),
+    ("slop:=true", "parameter 'slop': got True (a bool), allowed: a number from 0 to 10 (seconds)"),
+    ("device:=0", "parameter 'device': got 0 (an integer), allowed: cpu, cuda or cuda:<index>"),
+    ("view_topics:=cam0/view_estimate", "parameter 'view_topics': got 'cam0/view_estimate' (a string)"),
+    ("view_topics:=[bad name!]", "'bad name!' contains ' '"),
+    ("view_topics:=[cam0/view_estimate, /cam0/view_estimate]", "are both /cam0/view_estimate"),
+    ("queue_size:=2.5", "parameter 'queue_size': got 2.5 (a float), allowed: an integer from 1 to 10000"),
+])
+def test_cli_refuses_a_parameter_of_the_wrong_type_with_exit_2(tmp_path, views_bag, capsys, param, words):
+    assert main(["replay", str(views_bag), "--out", str(tmp_path / "o.mcap"), "-p", param, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_cli_takes_a_standard_ros_params_file(tmp_path, views_bag, capsys):
+    (tmp_path / "p.yaml").write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n"
+                                     "/fusion_node:\n  ros__parameters:\n    fusion_mode: average\n"
+                                     "/**/encoder_node:\n  ros__parameters:\n    backend: simulated\n")
+    assert main(["replay", str(views_bag), "--out", str(tmp_path / "o.mcap"), "--params-file",
+                 str(tmp_path / "p.yaml"), "--quiet"]) == 0
+    assert "6 fused bodies" in capsys.readouterr().out
+    (tmp_path / "q.yaml").write_text("/**/fusion_node:\n  ros__parameters:\n    fusion_mode: [average]\n")
+    assert main(["replay", str(views_bag), "--out", str(tmp_path / "q.mcap"), "--params-file",
+                 str(tmp_path / "q.yaml"), "--quiet"]) == 2
+    assert "parameter 'fusion_mode': got ['average']" in capsys.readouterr().err
 
 
 def test_cli_prints_speed_and_metrics(tmp_path, views_bag, capsys):

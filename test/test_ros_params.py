@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -9,8 +10,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from muc_ros.core.params import ENCODER_PARAMS, FUSION_PARAMS, ParameterError, validate, validate_fusion
 from muc_ros.core.layout import ENCODER, FUSION, NodeEntry, read_layout
+from muc_ros.core.param_file import ParamFileError, node_parameters
+from muc_ros.core.params import (ENCODER_PARAMS, FUSION_PARAMS, ParameterError, expand_topic_name, topic_name_error,
+                                  validate, validate_fusion)
 
 CONFIG = Path(__file__).resolve().parents[1] / "muc_ros" / "config" / "muc.yaml"
 
@@ -58,8 +61,8 @@ def flatten(d: dict, prefix: str = "") -> dict:
 
 @pytest.mark.parametrize("name, value, words", [
     ("fusion_mode", "mean", ["fusion_mode", "jrn+srn", "median", "average"]),
-    ("slop", -1.0, ["slop", ">= 0"]),
-    ("queue_size", 0, ["queue_size", ">= 1"]),
+    ("slop", -1.0, ["slop", "from 0 to 10"]),
+    ("queue_size", 0, ["queue_size", "from 1 to"]),
     ("view_topics", ["a", "a"], ["view_topics", "unique"]),
     ("min_views", 5, ["min_views", "1 to 4"]),
     ("camera_ids", ["a", "b"], ["camera_ids", "4 ids"]),
@@ -114,3 +117,113 @@ def test_node_with_invalid_parameter_exits_non_zero_naming_it(node, args, word, 
                           capture_output=True, text=True, timeout=60, env=ros_domain_env)
     assert proc.returncode == 2, proc.stderr
     assert word in proc.stderr and "allowed" in proc.stderr
+
+
+# --- one validation path: types, ROS names, parameter files as rclpy reads them ------------------
+
+@pytest.mark.parametrize("name, value, words", [
+    ("smoothing.enabled", "false", "got 'false' (a string), allowed: true or false"),
+    ("smoothing.enabled", 1, "got 1 (an integer), allowed: true or false"),
+    ("slop", True, "got True (a bool), allowed: a number"),
+    ("slop", float("nan"), "allowed: a number"),
+    ("queue_size", 2.0, "got 2.0 (a float), allowed: an integer"),
+    ("device", 0, "got 0 (an integer), allowed: cpu, cuda"),
+    ("view_topics", "cam0/view_estimate", "got 'cam0/view_estimate' (a string), allowed: a non-empty list"),
+    ("view_topics", ["cam0/view", 3], "allowed: a non-empty list"),
+    ("view_topics", ["bad name!"], "'bad name!' contains ' '"),
+    ("view_topics", ["cam0/view", "/cam0/view"], "'cam0/view' and '/cam0/view' are both /cam0/view"),
+])
+def test_values_are_checked_by_type_not_by_truthiness(name, value, words):
+    with pytest.raises(ParameterError, match=None) as err:
+        validate_fusion({**defaults(FUSION_PARAMS), name: value, "min_views": 1})
+    assert err.value.name == name and words in str(err.value), str(err.value)
+
+
+def test_an_integer_is_a_number_and_relative_names_follow_the_namespace():
+    values = validate_fusion({**defaults(FUSION_PARAMS), "slop": 1, "view_topics": ["a/v", "/a/v"]}, namespace="/ns")
+    assert values["slop"] == 1.0 and type(values["slop"]) is float
+    assert expand_topic_name("a/v", "/ns") == "/ns/a/v" and expand_topic_name("~/v", "/ns", "n") == "/ns/n/v"
+
+
+NAMES = ["cam0/view_estimate", "/cam0/view_estimate", "~/view", "view", "_private/x", "a//b", "a/", "",
+         "bad name!", "0cam/view", "cam/0view", "c~am", "~view", "caf\u00e9", "a-b", "/", "~", "a.b"]
+
+
+def test_topic_name_rules_are_rcl_s():
+    """rcl checks a name as given, then the name expanded (a subscription to 'a//b' fails there)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    from rclpy.validate_topic_name import validate_topic_name
+
+    for name in NAMES:
+        try:
+            rcl_ok = validate_topic_name(name) and validate_full_topic_name(expand_topic_name(name, "/ns", "node"))
+        except InvalidTopicNameException:
+            rcl_ok = False
+        assert (topic_name_error(name) == "") == rcl_ok, name
+
+
+def test_live_parameters_are_the_issue_s_list_and_numbers_have_ranges():
+    live = {s.name for s in FUSION_PARAMS if s.live}
+    assert live == {"slop", "queue_size", "max_wait", "min_views", "min_period", "smoothing.enabled",
+                    "smoothing.min_cutoff", "smoothing.beta", "smoothing.d_cutoff", "mesh_rate", "marker_rate",
+                    "marker_face_stride", "fusion_mode"}
+    for spec in FUSION_PARAMS + ENCODER_PARAMS:
+        if spec.kind in (int, float):
+            assert spec.low is not None and spec.high is not None, spec.name
+            assert spec.validate(spec.default) == spec.default
+
+
+def test_param_file_sections_as_rclpy_applies_them(tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("fusion_node:\n  ros__parameters:\n    slop: 0.05\n"
+                 "/**:\n  ros__parameters:\n    slop: 0.01\n    use_sim_time: true\n"
+                 "/cam0/encoder_node:\n  ros__parameters:\n    camera_id: cam0\n"
+                 "/*/fusion_node:\n  ros__parameters:\n    queue_size: 3\n"
+                 "/ns:\n  fusion_node:\n    ros__parameters:\n      fusion_mode: jrn\n")
+    # every matching section, in file order, the later one winning
+    assert node_parameters(f, "/fusion_node") == {"slop": 0.01, "use_sim_time": True}
+    assert node_parameters(f, "/ns/fusion_node") == {"slop": 0.01, "use_sim_time": True, "queue_size": 3,
+                                                     "fusion_mode": "jrn"}
+    for text, words in [("[1, 2]\n", "expected a ROS 2 parameter file"),
+                        ("/fusion_node:\n  slop: 1\n", "entry '/fusion_node/slop' has no 'ros__parameters'"),
+                        ("/fusion_node:\n  ros__parameters:\n    slop:\n", "parameter 'slop': got None"),
+                        ("/fusion_node:\n  ros__parameters:\n    view_topics: [a, 1]\n", "one type"),
+                        ("/fusion_*:\n  ros__parameters:\n    slop: 1.0\n", "token 'fusion_*' is not a name"),
+                        ("/fusion_node: {ros__parameters: {a: 1}\n", "cannot read")]:
+        f.write_text(text)
+        with pytest.raises(ParamFileError) as err:
+            node_parameters(f, "/fusion_node")
+        assert str(f) in str(err.value) and words in str(err.value), str(err.value)
+
+
+@pytest.mark.graph
+def test_param_file_reader_agrees_with_an_rclpy_node(tmp_path, ros_domain_env):
+    """The same files through a real rclpy node (which declares whatever the file gives it)."""
+    files = {
+        "plain": "/fusion_node:\n  ros__parameters:\n    slop: 0.05\n    smoothing: {enabled: true, beta: 2}\n",
+        "wild": "/**:\n  ros__parameters:\n    use_sim_time: true\n    slop: 0.01\n"
+                "/fusion_node:\n  ros__parameters:\n    slop: 0.03\n    view_topics: [a/v, b/v]\n",
+        "nested": "/ns:\n  fusion_node:\n    ros__parameters:\n      queue_size: 7\n",
+        "patterns": "/**/fusion_node:\n  ros__parameters:\n    queue_size: 9\n    slop: 0.5\n"
+                    "/*:\n  ros__parameters:\n    queue_size: 4\n/*/fusion_node:\n  ros__parameters:\n    slop: 0.7\n"
+                    "/**:\n  ros__parameters:\n    min_views: 2\n",
+        "no_slash": "fusion_node:\n  ros__parameters:\n    fusion_mode: jrn\n",
+    }
+    node_code = (
+        "import sys, json, rclpy\nfrom rclpy.node import Node\n"
+        "rclpy.init(args=['--ros-args', '--params-file', sys.argv[1]])\n"
+        "n = Node('fusion_node', namespace=sys.argv[2], automatically_declare_parameters_from_overrides=True)\n"
+        "print(json.dumps({k: p.value for k, p in n._parameters.items() if k != 'start_type_description_service'"
+        " and (k != 'use_sim_time' or p.value)}, default=list))\n"
+        "n.destroy_node(); rclpy.shutdown()\n")
+    for label, text in files.items():
+        path = tmp_path / f"{label}.yaml"
+        path.write_text(text)
+        for namespace in ("/", "/ns"):
+            fqn = "/fusion_node" if namespace == "/" else "/ns/fusion_node"
+            proc = subprocess.run([sys.executable, "-c", node_code, str(path), namespace], capture_output=True,
+                                  text=True, timeout=60, env=ros_domain_env)
+            assert proc.returncode == 0, proc.stderr
+            rclpy_view = json.loads(proc.stdout.strip().splitlines()[-1])
+            assert node_parameters(path, fqn) == rclpy_view, (label, namespace)

@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 from typing import Dict, List
 
-from muc_ros.cli.options import add_threads_option, set_threads
+from muc_ros.cli.options import add_threads_option, set_threads, spec_option
+from muc_ros.core.params import FUSION_PARAMS
 from muc_ros.geometry.types import FUSION_MODES
 
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
@@ -186,7 +187,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=4.0, help="length of the recording (default: %(default)s)")
     p.add_argument("--fps", type=float, default=15.0, help="camera rate, Hz (default: %(default)s)")
     p.add_argument("--seed", type=int, default=3, help="scene seed (default: %(default)s)")
-    p.add_argument("--mode", default="jrn+srn", choices=FUSION_MODES,
-                   help="fusion mode (default: %(default)s)")
+    p.add_argument("--mode", default="jrn+srn", type=spec_option(FUSION_PARAMS, "fusion_mode"),
+                   metavar="{" + ",".join(FUSION_MODES) + "}",
+                   help="fusion mode, as the fusion node's fusion_mode parameter (default: %(default)s)")
     add_threads_option(p)
     p.set_defaults(func=run_demo)

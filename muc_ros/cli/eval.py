@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from muc_ros.cli.options import add_threads_option, set_threads
+from muc_ros.cli.options import add_threads_option, positive_int, set_threads
 
 _EPILOG = """\
 examples:
@@ -80,9 +80,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", help="fusion checkpoint (default: the shipped one)")
     p.add_argument("--body-model", help="SMPL-X .npz file or folder (default: the embedded model)")
-    p.add_argument("--samples", type=int, default=2000, help="synthetic test samples (default 2000)")
+    p.add_argument("--samples", type=positive_int, default=2000, help="synthetic test samples (default 2000)")
     p.add_argument("--seed", type=int, default=777, help="test-set seed (default 777; training uses 1 and 1001)")
-    p.add_argument("--cameras", type=int, default=4, help="largest number of cameras in the table (default 4)")
+    p.add_argument("--cameras", type=positive_int, default=4, help="largest number of cameras in the table (default 4)")
     p.add_argument("--mixing", choices=("axis_angle", "so3"), default="axis_angle",
                    help="rotation mixing of the main rows (default axis_angle; the other one gets its own row)")
     p.add_argument("--bags", nargs="+", help="evaluate on recorded bags instead of the simulator")

@@ -12,18 +12,20 @@ from muc_ros.cli.options import add_threads_option, positive_int, set_threads
 
 def _parameter(text: str) -> tuple:
     """'name:=value' -> (name, YAML-parsed value), like --ros-args -p."""
-    import yaml
+    from muc_ros.core.param_file import parameter_argument
+    from muc_ros.core.params import ParameterError
 
-    name, sep, value = text.partition(":=")
-    if not sep or not name:
-        raise argparse.ArgumentTypeError(f"got '{text}', expected name:=value, e.g. fusion_mode:=average")
-    return name, yaml.safe_load(value)
+    try:
+        return parameter_argument(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def collect_params(args: argparse.Namespace) -> Dict[str, Any]:
-    from muc_ros.core.replay import load_params_file
+    """The fusion node's parameters from --params-file (as rclpy reads it for /fusion_node), then -p."""
+    from muc_ros.core.param_file import node_parameters
 
-    params: Dict[str, Any] = load_params_file(args.params_file) if args.params_file else {}
+    params: Dict[str, Any] = node_parameters(args.params_file, "/fusion_node") if args.params_file else {}
     params.update(dict(args.param or []))
     return params
 
@@ -45,8 +47,10 @@ def summary_lines(result) -> List[str]:
 def run_replay(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from muc_ros.core.param_file import ParamFileError
     from muc_ros.core.params import ParameterError
     from muc_ros.core.replay import REPLAY_WORKERS, replay_bag
+    from muc_ros.fusion.model import CheckpointError
 
     set_threads(args)
     try:
@@ -59,7 +63,10 @@ def run_replay(args: argparse.Namespace) -> int:
             result = replay_bag(args.bag, args.out, params=params, inputs=args.inputs, encoder=args.encoder,
                                 encoder_seed=args.encoder_seed, overwrite=args.force, progress=progress,
                                 workers=args.workers or REPLAY_WORKERS)
-    except (BagError, ParameterError, ValueError) as exc:
+    except (ParameterError, ParamFileError, CheckpointError) as exc:
+        print(f"muc-ros replay: {exc}; no output written", file=sys.stderr)
+        return 2
+    except (BagError, ValueError) as exc:
         print(f"muc-ros replay: {exc}; no output written", file=sys.stderr)
         return 1
     print("\n".join(summary_lines(result)))
@@ -84,7 +91,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bag", help="input: rosbag2 directory or .mcap file")
     p.add_argument("--out", required=True, help="output: a rosbag2 directory, or a single file ending in .mcap")
     p.add_argument("--params-file", metavar="YAML",
-                   help="ROS 2 parameter file; the fusion_node (or /**) section is used, as by the live node")
+                   help="ROS 2 parameter file, read as rclpy reads it for /fusion_node: the '/**' section, then "
+                        "'/fusion_node' (use_sim_time and the like are accepted and have no effect offline)")
     p.add_argument("-p", "--param", action="append", type=_parameter, metavar="NAME:=VALUE",
                    help="a fusion node parameter, e.g. -p fusion_mode:=jrn -p max_wait:=0.05 (repeatable)")
     p.add_argument("--inputs", choices=("auto", "views", "images"), default="auto",

@@ -152,11 +152,52 @@ class FusionCore:
         self._fusion_workers = fusion_workers
         self._workers = ThreadPoolExecutor(fusion_workers, "fusion") if fusion_workers > 1 else None
         self._running: Deque[Tuple[List[_Completed], Future]] = deque()  # batches being fused, oldest first
+        self._pending: Optional[Tuple[FusionSettings, Optional[str]]] = None  # a live change not applied yet
         stats.expect(settings.view_topics)
         self.sync = ApproximateTimeSynchronizer(
             settings.view_topics, slop_ns=settings.slop_ns, queue_size=settings.queue_size,
             min_views=settings.min_views, max_wait_ns=settings.max_wait_ns, callback=self._fuse_set,
             inter_message_lower_bound_ns=settings.min_period_ns, on_error=self._on_sync_error)
+
+    # --- live parameters --------------------------------------------------------------------------
+
+    #: the settings a live change may touch (the node's live parameters); the others need a restart
+    LIVE_FIELDS = ("slop_ns", "queue_size", "min_views", "max_wait_ns", "min_period_ns", "mesh_period_ns",
+                   "marker_period_ns", "marker_face_stride", "smoothing")
+
+    def reconfigure(self, settings: FusionSettings, fusion_mode: Optional[str] = None) -> None:
+        """Take new live settings (and fusion mode): checked now (ValueError saying why they cannot
+        be used), applied at the next on_view / tick, between two sets, never inside one."""
+        fixed = [f.name for f in dataclasses.fields(FusionSettings)
+                 if f.name not in self.LIVE_FIELDS and getattr(settings, f.name) != getattr(self.settings, f.name)]
+        if fixed:
+            raise ValueError(f"{', '.join(fixed)}: fixed while the node runs (restart it to change them)")
+        if settings.smoothing is not None and self.pose_body is None:
+            raise ValueError("smoothing needs pose_body to re-pose the mesh from the smoothed parameters")
+        if fusion_mode is not None and fusion_mode != "average" and getattr(self.pipeline, "model", True) is None:
+            raise ValueError(f"fusion_mode '{fusion_mode}': the node started in 'average' mode and has no fusion "
+                             f"network loaded; restart it with fusion_mode {fusion_mode}")
+        if self.batch_size > 1:
+            raise ValueError("live changes are for the node (batch_size 1)")
+        self._pending = (settings, fusion_mode)
+
+    def _apply_pending(self) -> None:
+        if self._pending is None:
+            return
+        (new, fusion_mode), old = self._pending, self.settings
+        self._pending = None
+        self.settings = new
+        if fusion_mode is not None and hasattr(self.pipeline, "mode"):
+            self.pipeline.mode = fusion_mode
+        if new.smoothing != old.smoothing:
+            self._smoother = SmplxSmoother(new.smoothing) if new.smoothing else None
+        self._periods = {"mesh": new.mesh_period_ns, "marker": new.marker_period_ns}
+        if new.marker_face_stride != old.marker_face_stride:
+            self._layout = (None, None)
+        sync_fields = ("slop_ns", "queue_size", "min_views", "max_wait_ns", "min_period_ns")
+        if any(getattr(new, f) != getattr(old, f) for f in sync_fields):
+            self.sync = self.sync.reconfigured(new.slop_ns, new.queue_size, new.min_views, new.max_wait_ns,
+                                               new.min_period_ns)
 
     # --- input ------------------------------------------------------------------------------------
 
@@ -167,6 +208,7 @@ class FusionCore:
 
     def on_view(self, topic: str, view: ViewEstimate, now_ns: int) -> bool:
         """A converted, validated view from `topic` at clock now_ns; False when it was dropped."""
+        self._apply_pending()
         self._clock_ns = now_ns
         self.stats.received(topic, now_ns)
         expected = self._camera_of_topic.get(topic)
@@ -198,6 +240,7 @@ class FusionCore:
 
     def tick(self, now_ns: int) -> None:
         """Let time pass (a timer): partial sets for silent cameras go out here."""
+        self._apply_pending()
         self._clock_ns = now_ns
         self.sync.tick(now_ns)
 
@@ -258,6 +301,7 @@ class FusionCore:
             else:
                 prepared = self.pipeline.prepare(views, reference, done.stamp_ns)
         except InvalidInput as exc:
+            self._count_masked(getattr(exc, "masked", {}))
             self.stats.drop(f"fusion_{exc.reason}")
             self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
             return
@@ -273,6 +317,7 @@ class FusionCore:
 
         fuse_ms: the set's fusion time; FusedBody.latency_ms = that plus the smoothing here."""
         t0 = time.perf_counter()
+        self._count_masked(getattr(out, "masked", {}))
         stamp = done.stamp_ns
         body = dataclasses.replace(out.body, stamp_ns=stamp)
         vertices, joints = out.vertices, out.joints
@@ -296,6 +341,13 @@ class FusionCore:
         if self._due("marker", stamp):
             self.sink.markers(functools.partial(_markers_cdr, vertices, self._mesh_layout(out.faces, len(vertices)),
                                                 joints, body.frame_id, stamp, self.parents))
+
+    def _count_masked(self, masked: Dict[str, str]) -> None:
+        """Views the pipeline left out of a set (camera_id -> reason, e.g. token_shape), counted and warned
+        about by reason."""
+        for camera, reason in masked.items():
+            self.stats.drop(reason)
+            self.warn(f"masked_{reason}:{camera}", f"view from '{camera}' left out of a set: {reason}")
 
     def _due(self, output: str, stamp: int) -> bool:
         """Rate limit on the set stamps, so a bag replayed at any speed gives the same output.

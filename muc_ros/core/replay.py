@@ -22,14 +22,13 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
-import yaml
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import DEFAULT_QOS, BagError, BagReader, BagWriter, TopicSummary
 from muc_ros.core.background import BackgroundCalls
 from muc_ros.core.diagnostics import NodeStats
 from muc_ros.core.fusion_core import FusionCore, FusionSettings, body_model_info, create_pipeline
-from muc_ros.core.params import FUSION_PARAMS, ParameterError, validate_fusion
+from muc_ros.core.params import FUSION_PARAMS, expand_topic_name, node_values, validate_fusion
 from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ImageFrame, InvalidInput, ViewEstimate
 
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
@@ -50,49 +49,15 @@ REPLAY_BATCH = 16
 REPLAY_WORKERS = max(1, min(2, os.cpu_count() or 1))
 
 
-def load_params_file(path: Path | str, node_name: str = "fusion_node") -> Dict[str, Any]:
-    """Parameters of `node_name` from a ROS 2 parameter YAML file, nested keys joined with '.'.
-
-    Takes the sections '/**', then one whose name ends in node_name (later ones win).
-    """
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: cannot read parameter file: {exc}") from None
-    values: Dict[str, Any] = {}
-    sections = [k for k in data if k == "/**"] + [k for k in data if k != "/**" and str(k).rstrip("/").endswith(node_name)]
-    for key in sections:
-        params = (data[key] or {}).get("ros__parameters", {})
-        values.update(_flatten(params))
-    return values
-
-
-def _flatten(tree: Dict[str, Any], prefix: str = "") -> Dict[str, Any]:
-    out: Dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(_flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
-
-
 def replay_values(params: Dict[str, Any], view_topics: Sequence[str]) -> Dict[str, Any]:
-    """The fusion node's parameter values: its defaults updated with `params`, validated.
-
-    view_topics (the bag's ViewEstimate topics) are used unless params name view_topics; relative
-    names there are taken from the root namespace, as a node started without a namespace would.
-    """
-    values = {spec.name: spec.default for spec in FUSION_PARAMS}
-    unknown = sorted(set(params) - set(values))
-    if unknown:
-        raise ParameterError(unknown[0], params[unknown[0]], "a fusion node parameter: " + ", ".join(sorted(values)))
-    values.update(params)
-    values["view_topics"] = ["/" + t.lstrip("/") for t in params["view_topics"]] if "view_topics" in params \
-        else list(view_topics)
-    return validate_fusion(values)
+    """The fusion node's parameter values: its defaults updated with `params`, validated by the node's
+    own rules (muc_ros.core.params). view_topics (the bag's ViewEstimate topics) are used unless params
+    name view_topics; relative names there are taken from the root namespace, as a node started
+    without a namespace would."""
+    values = node_values(FUSION_PARAMS, params, "fusion_node")
+    values = validate_fusion(values if "view_topics" in params else {**values, "view_topics": list(view_topics)})
+    values["view_topics"] = [expand_topic_name(t) for t in values["view_topics"]]
+    return values
 
 
 @dataclass

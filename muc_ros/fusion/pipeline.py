@@ -42,6 +42,14 @@ NETWORK_MODES = ("jrn", "jrn+srn")
 PIPELINE_MODES = BASELINES + NETWORK_MODES
 
 
+class NoValidView(InvalidInput):
+    """A set none of whose views can be fused; masked: camera_id -> why each view was dropped."""
+
+    def __init__(self, message: str, masked: Dict[str, str]):
+        super().__init__(message, "no_valid_view")
+        self.masked = dict(masked)
+
+
 @dataclass
 class FusionOutput:
     """body: FusedBody; vertices (V, 3) float32 m; joints (J, 3) float32 m; faces (F, 3) int64;
@@ -167,7 +175,7 @@ class FusionPipeline:
             valid.append(checked)
         if not valid:
             detail = ", ".join(f"{k}: {r}" for k, r in masked.items()) or "empty set"
-            raise InvalidInput(f"fusion at stamp {stamp_ns}: no valid view ({detail})", "no_valid_view")
+            raise NoValidView(f"fusion at stamp {stamp_ns}: no valid view ({detail})", masked)
         ref = next((v for v in valid if v.camera_id == reference_camera_id), None) or min(valid, key=lambda v: v.camera_id)
         return PreparedSet(valid, ref, int(stamp_ns), masked, (time.perf_counter() - t0) * 1e3)
 

@@ -26,7 +26,7 @@ from muc_ros.core.backends import create_backend
 from muc_ros.core.diagnostics import NodeStats, ThrottledLog
 from muc_ros.core.node_help import node_help, wants_help
 from muc_ros.core.encoder_core import EncoderCore
-from muc_ros.core.params import ENCODER_PARAMS, ParameterError, validate
+from muc_ros.core.params import ENCODER_PARAMS, ParameterError
 from muc_ros.encoder.base import EncoderBackend
 from muc_ros.geometry.types import InvalidInput
 from muc_ros.ros import convert
@@ -67,7 +67,7 @@ class EncoderNode(Node):
 
     def __init__(self, backend: Optional[EncoderBackend] = None, **node_kwargs):
         super().__init__("encoder_node", **node_kwargs)
-        values = validate(ENCODER_PARAMS, declare(self, ENCODER_PARAMS))
+        values = declare(self, ENCODER_PARAMS)
         self._boxes = None
         if values["box_source"] == "topic":
             from muc_ros.encoder.boxes import TopicBoxes

@@ -6,13 +6,16 @@
 A thin adapter around muc_ros.core.fusion_core.FusionCore: parameters in, messages converted at
 the edge, outputs published as CDR bytes. See muc_ros/config/muc.yaml for every parameter. body_<id>
 goes on /tf (tf.enabled) and, with hri.enabled, /humans/bodies/tracked and
-/humans/bodies/<id>/joint_states follow REP-155 (muc_ros.core.human_outputs).
+/humans/bodies/<id>/joint_states follow REP-155 (muc_ros.core.human_outputs). The synchroniser,
+smoothing, output-rate and fusion_mode parameters change live:
+
+    ros2 param set /fusion_node slop 0.05
 """
 
 from __future__ import annotations
 
 import sys
-from typing import Any, Callable, Optional, Sequence
+from typing import Any, Callable, Dict, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from muc_msgs.msg import BodyMesh as BodyMeshMsg
@@ -32,7 +35,7 @@ from muc_ros.core.human_outputs import HumanBodies, hip_rest_of
 from muc_ros.core.params import FUSION_PARAMS, validate_fusion
 from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
 from muc_ros.ros import convert
-from muc_ros.ros.node_params import declare, qos
+from muc_ros.ros.node_params import declare, on_live_change, qos
 from muc_ros.ros.spin import run_nodes
 
 TICK_PERIOD_S = 0.01  # how often silent cameras are checked for (partial sets), seconds
@@ -45,7 +48,7 @@ class FusionNode(Node):
 
     def __init__(self, pipeline: Any = None, body_model: Any = None, **node_kwargs):
         super().__init__("fusion_node", **node_kwargs)
-        values = validate_fusion(declare(self, FUSION_PARAMS))
+        values = validate_fusion(declare(self, FUSION_PARAMS), self.get_namespace(), self.get_name())
         if pipeline is None:
             pipeline = create_pipeline(values)
         if body_model is None:
@@ -76,11 +79,21 @@ class FusionNode(Node):
         self._frame = ""       # the declared output frame, once seen
         for topic in values["view_topics"]:
             self.create_subscription(ViewEstimateMsg, topic, lambda msg, t=topic: self._on_view(t, msg), out_qos)
+        self._values = values
+        self.add_on_set_parameters_callback(on_live_change(
+            FUSION_PARAMS, lambda: self._values,
+            lambda v: validate_fusion(v, self.get_namespace(), self.get_name()), self._apply_live))
         self.create_timer(TICK_PERIOD_S, lambda: self.core.tick(self._now_ns()))
         self.create_timer(values["diagnostics_period"], self._publish_diagnostics)
         self.get_logger().info(
             f"fusing {len(values['view_topics'])} views ({', '.join(values['view_topics'])}), mode "
             f"{values['fusion_mode']}, min_views {values['min_views']}, slop {values['slop']} s")
+
+    def _apply_live(self, values: Dict[str, Any]) -> None:
+        """Live parameters: the core takes them between two sets (ValueError: refused, nothing changed)."""
+        self.core.reconfigure(FusionSettings.from_params(values), values["fusion_mode"])
+        self._values = values
+        self.get_logger().info(f"parameters changed: slop {values['slop']} s, fusion_mode {values['fusion_mode']}")
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
