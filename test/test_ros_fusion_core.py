@@ -14,7 +14,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from muc_ros.core.diagnostics import WARN, NodeStats
 from muc_ros.core.fusion_core import FusionCore, FusionSettings, set_stamp_ns
 from muc_ros.core.params import FUSION_PARAMS, validate_fusion
-from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
+from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.ros.fusion_node import body_model_info
 
 MS = 1_000_000
@@ -271,3 +271,72 @@ def test_batching_needs_a_batching_pipeline():
         make_core(pipeline=BatchingFakePipeline(), batch_size=0)
     with pytest.raises(ValueError, match="fusion_workers: got 2, expected 1, or more with batch_size > 1"):
         make_core(pipeline=BatchingFakePipeline(), fusion_workers=2)
+
+
+# --- live parameters --------------------------------------------------------------------------
+
+def _live(core, **changes):
+    values = validate_fusion({**{s.name: s.default for s in FUSION_PARAMS}, "view_topics": TOPICS, "min_views": 2,
+                              **changes})
+    core.reconfigure(FusionSettings.from_params(values), values["fusion_mode"])
+
+
+def test_a_live_change_applies_at_the_next_input_and_keeps_the_held_views():
+    core, sink, pipe, warnings = make_core(slop=0.001, max_wait=5.0, min_views=4)
+    core.on_view(TOPICS[0], fake_view("cam0", S), S)
+    core.on_view(TOPICS[1], fake_view("cam1", S + 5 * MS), S)  # 5 ms apart: no set with a 1 ms slop
+    _live(core, slop=0.01, max_wait=5.0, min_views=4, mesh_rate=0.0)
+    assert core.settings.slop_ns == MS  # not applied yet: only between sets, at the next input
+    core.on_view(TOPICS[2], fake_view("cam2", S + 2 * MS), S)
+    core.on_view(TOPICS[3], fake_view("cam3", S + 3 * MS), S)
+    assert core.settings.slop_ns == 10 * MS and core.settings.mesh_period_ns is None
+    assert [sorted(b.camera_ids) for b in sink.bodies] == [CAMS]  # the held views of cam0, cam1 took part
+    assert sink.meshes == []
+
+
+def test_live_changes_that_cannot_be_used_are_refused_and_change_nothing():
+    core, sink, pipe, warnings = make_core()
+    before = core.settings
+    with pytest.raises(ValueError, match="view_topics, camera_ids: fixed while the node runs"):
+        _live(core, view_topics=TOPICS[:2], min_views=2)
+    core_without_body, *_ = make_core()
+    core_without_body.pose_body = None
+    with pytest.raises(ValueError, match="smoothing needs pose_body"):
+        _live(core_without_body, **{"smoothing.enabled": True})
+    core.tick(S)
+    assert core.settings is before
+
+
+def test_smoothing_and_fusion_mode_switch_on_live():
+    core, sink, pipe, warnings = make_core()
+    pipe.mode = "average"
+    feed_frames(core, 3)
+    _live(core, **{"smoothing.enabled": True, "fusion_mode": "jrn"})
+    core.tick(2 * S)
+    assert core._smoother is not None and pipe.mode == "jrn"
+
+
+def test_views_with_a_wrong_token_shape_are_counted_as_token_shape():
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    pipeline = FusionPipeline.create(mode="jrn")
+    shapes = pipeline.expected_token_shapes
+
+    def view(camera, stamp, task_dim):
+        return ViewEstimate(stamp_ns=stamp, camera_id=camera, frame_id=f"{camera}_optical",
+                            params=SmplxParams(transl=np.array([0.0, 0.0, 3.0], np.float32)),
+                            task_tokens=np.zeros((shapes["task_tokens"][0], task_dim), np.float32),
+                            hand_tokens=np.zeros(shapes["hand_tokens"], np.float32))
+
+    core, sink, _, warnings = make_core(pipeline=pipeline, view_topics=TOPICS[:2], min_views=1, max_wait=5.0,
+                                        mesh_rate=0.0, marker_rate=0.0)
+    good, bad = shapes["task_tokens"][1], shapes["task_tokens"][1] // 2
+    core.on_view(TOPICS[0], view("cam0", S, good), S)
+    core.on_view(TOPICS[1], view("cam1", S, bad), S)
+    core.on_view(TOPICS[0], view("cam0", 2 * S, bad), 2 * S)
+    core.on_view(TOPICS[1], view("cam1", 2 * S, bad), 2 * S)
+    core.tick(3 * S)
+    assert [b.camera_ids for b in sink.bodies] == [["cam0"]]  # cam1 left out of the first set
+    drops = core.report(3 * S)[2].values
+    assert drops["drops.token_shape"] == "3" and drops["drops.fusion_no_valid_view"] == "1"
+    assert any(key.startswith("masked_token_shape") for key, _ in warnings)

@@ -14,6 +14,7 @@ from muc_ros.core.layout import ENCODER, FUSION, NodeEntry, read_layout
 from muc_ros.core.param_file import ParamFileError, node_parameters
 from muc_ros.core.params import (ENCODER_PARAMS, FUSION_PARAMS, ParameterError, expand_topic_name, topic_name_error,
                                   validate, validate_fusion)
+from muc_ros.ros.probe import ProcessGroup
 
 CONFIG = Path(__file__).resolve().parents[1] / "muc_ros" / "config" / "muc.yaml"
 
@@ -227,3 +228,31 @@ def test_param_file_reader_agrees_with_an_rclpy_node(tmp_path, ros_domain_env):
             assert proc.returncode == 0, proc.stderr
             rclpy_view = json.loads(proc.stdout.strip().splitlines()[-1])
             assert node_parameters(path, fqn) == rclpy_view, (label, namespace)
+
+
+@pytest.mark.graph
+def test_slop_changes_live_and_the_next_sets_follow_it(tmp_path, ros_domain_env):
+    config = tmp_path / "fusion.yaml"
+    config.write_text(yaml.safe_dump({"/fusion_node": {"ros__parameters": {
+        "view_topics": ["cam0/view_estimate", "cam1/view_estimate"], "min_views": 2, "slop": 0.02,
+        "max_wait": 5.0, "min_period": 0.09, "fusion_mode": "average", "mesh_rate": 0.0, "marker_rate": 0.0,
+        "queue_size": 100,
+        "qos.depth": 100}}}))
+    client = Path(__file__).parent / "procs" / "live_params_client.py"
+    with ProcessGroup(tmp_path) as g:
+        g.start("fusion", [sys.executable, "-m", "muc_ros.ros.fusion_node", "--ros-args", "--params-file",
+                           str(config)], ros_domain_env)
+        g.wait_for("fusion", "fusing 2 views", 60)
+        g.start("client", [sys.executable, str(client)], ros_domain_env)
+        assert g.procs["client"].wait(120) == 0, g.output("client")
+        assert g.stop("fusion") == 0, g.output("fusion")
+    report = json.loads(g.output("client").strip().splitlines()[-1])
+    assert report["accepted"] == {"successful": True, "reason": ""}
+    assert [r["successful"] for r in report["refused"]] == [False] * 4
+    assert "min_views" in report["refused"][2]["reason"] and "1 to 2" in report["refused"][2]["reason"]
+    assert "got True (a bool)" in report["refused"][1]["reason"]
+    assert report["slop_range"] == [[0.0, 10.0]] and not report["slop_read_only"]
+    assert report["queue_size_range"] == [[1, 10000, 1]]
+    fused = set(report["fused"])
+    assert fused.isdisjoint(report["phase_a"])  # 40 ms apart, slop 20 ms: no set
+    assert set(report["phase_b"]) <= fused  # slop 60 ms from the next set on (frames 100 ms apart: min_period 90 ms)

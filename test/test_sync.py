@@ -345,3 +345,16 @@ def test_a_refused_message_still_lets_due_sets_out():
     rec.sync.add("cam1", 101 * MS, "b", now_ns=100 * MS)
     assert not rec.sync.add("cam0", 100 * MS, "dup", now_ns=200 * MS)
     assert len(rec.sets) == 1 and rec.sets[0].items == {"cam0": "a", "cam1": "b"}
+
+
+def test_reconfigured_carries_the_held_messages_the_refusals_and_the_counters():
+    sets = []
+    sync = ApproximateTimeSynchronizer(["a", "b"], slop_ns=1, queue_size=5, min_views=2, max_wait_ns=None,
+                                       callback=lambda s: sets.append(dict(s.stamps_ns)))
+    assert sync.add("a", 100, "a100", 0) and not sync.add("a", 100, "again", 0)
+    assert sync.drops["duplicate_stamp"] == 1
+    wider = sync.reconfigured(slop_ns=50, queue_size=5, min_views=2, max_wait_ns=None)
+    assert not wider.add("a", 90, "older", 0) and wider.drops["stamp_backwards"] == 1
+    assert wider.drops["duplicate_stamp"] == 1  # the counters go on
+    assert wider.add("b", 130, "b130", 0) and wider.add("a", 200, "a200", 0) and wider.add("b", 230, "b230", 0)
+    assert sets[0] == {"a": 100, "b": 130}  # the held a100 pairs under the new slop
