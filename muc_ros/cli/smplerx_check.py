@@ -12,8 +12,7 @@ def run_check(args: argparse.Namespace) -> int:
     from muc_ros.encoder.smplerx import SIZES, CheckpointError, load_checkpoint
 
     try:
-        model, report = load_checkpoint(args.checkpoint, size=args.size, strict=not args.non_strict,
-                                        trust_checkpoint=args.trust_checkpoint)
+        model, report = load_checkpoint(args.checkpoint, size=args.size, strict=not args.non_strict)
     except (CheckpointError, FileNotFoundError) as exc:
         print(f"smplerx-check: {exc}", file=sys.stderr)
         return EXIT_BAD_FILE
@@ -37,6 +36,4 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("checkpoint", help="path of the .pth.tar file")
     p.add_argument("--size", choices=("s32", "b32", "l32", "h32"), help="fail unless the file is this size")
     p.add_argument("--non-strict", action="store_true", help="report missing/unexpected keys instead of failing")
-    p.add_argument("--trust-checkpoint", action="store_true",
-                   help="allow full unpickling for files that hold more than tensors (only files you trust)")
     p.set_defaults(func=run_check)

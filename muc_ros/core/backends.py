@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 from muc_ros.encoder.base import EncoderBackend
 
@@ -14,8 +14,27 @@ _REGISTRY: Dict[str, str] = {
 }
 
 
+# backend name -> "module:function" giving its token shapes where they are fixed (SMPLer-X's depend on
+# the checkpoint's size, known once the backend has read it)
+_TOKEN_SHAPES: Dict[str, str] = {
+    "simulated": "muc_ros.sim.tokens:token_shapes",
+    "landmarks": "muc_ros.encoder.landmarks.tokens:token_shapes",
+}
+
+
 def backend_names() -> List[str]:
     return sorted(_REGISTRY)
+
+
+def backend_token_shapes(name: str) -> Optional[Dict[str, tuple]]:
+    """{'task_tokens': (T, D), 'hand_tokens': (H, Dh)} that backend `name` always produces, None where
+    they depend on its model file."""
+    import importlib
+
+    if name not in _TOKEN_SHAPES:
+        return None
+    module_name, function = _TOKEN_SHAPES[name].split(":")
+    return getattr(importlib.import_module(module_name), function)()
 
 
 def create_backend(name: str, **options) -> EncoderBackend:

@@ -401,10 +401,13 @@ def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:
 
 def create_pipeline(values: Dict[str, Any]):
     """The FusionPipeline the fusion parameters ask for (checkpoint '' = the one shipped for the views'
-    encoder backend, body model '' = the embedded default)."""
+    encoder backend, body model '' = the embedded default). A checkpoint made for other tokens than
+    the `encoder` backend's is refused here (CheckpointError), at start, not set by set later."""
+    from muc_ros.core.backends import backend_token_shapes
     from muc_ros.fusion.pipeline import FusionPipeline
 
     return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
                                  body_model_path=values["body_model_path"] or None,
                                  mode=values["fusion_mode"], device=values["device"],
+                                 encoder_token_shapes=backend_token_shapes(values["encoder"]),
                                  encoder_name=values["encoder"])

@@ -56,7 +56,7 @@ class SmplerXEncoder(EncoderBackend):
     boxes: the person box source: 'full_frame', 'topic' (push boxes with
     self.boxes.update(camera_id, stamp_ns, box_xyxy)) or any PersonBoxSource (e.g. DetectorBoxes).
     focal_px: focal length of the source cameras in pixels, for params.transl; None = image diagonal.
-    max_batch: crops per forward pass. strict / trust_checkpoint: see load_checkpoint.
+    max_batch: crops per forward pass. strict: see load_checkpoint.
     """
 
     name = "smplerx"
@@ -72,7 +72,6 @@ class SmplerXEncoder(EncoderBackend):
         focal_px: Optional[float] = None,
         max_batch: int = 8,
         strict: bool = True,
-        trust_checkpoint: bool = False,
     ):
         if not checkpoint:
             raise EncoderUnavailable(CHECKPOINT_HELP)
@@ -85,7 +84,7 @@ class SmplerXEncoder(EncoderBackend):
         self.boxes = make_box_source(boxes)
         try:
             self.model, self.report = load_checkpoint(
-                checkpoint, size=size, strict=strict, device=self.device, trust_checkpoint=trust_checkpoint
+                checkpoint, size=size, strict=strict, device=self.device
             )
         except FileNotFoundError as exc:
             raise EncoderUnavailable(f"{exc}; {CHECKPOINT_HELP}") from None

@@ -112,16 +112,18 @@ def detect_size(state: Mapping[str, torch.Tensor], path: str) -> str:
     raise CheckpointError(f"{path} has a ViT {width} wide with {depth} blocks, which is no SMPLer-X size (known: {known})")
 
 
-def read_state_dict(path: str, trust_checkpoint: bool = False) -> Mapping[str, torch.Tensor]:
-    """The raw network state dict of a .pth.tar file (its 'network' entry, or the file itself)."""
+def read_state_dict(path: str) -> Mapping[str, torch.Tensor]:
+    """The raw network state dict of a .pth.tar file (its 'network' entry, or the file itself), read
+    with weights_only: a file that would need to run code to load is refused."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"SMPLer-X checkpoint not found: {path}")
     try:
-        obj = torch.load(path, map_location="cpu", weights_only=not trust_checkpoint)
+        obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         raise CheckpointError(
             f"{path} holds Python objects beyond tensors and cannot be read safely ({str(exc).splitlines()[0]}); "
-            "if you trust the file, load it with trust_checkpoint=True (--trust-checkpoint)"
+            "if you trust its source, re-save its tensors in a Python of your own: torch.save("
+            "torch.load(f, weights_only=False)['network'], 'network.pth')"
         ) from None
     except (RuntimeError, EOFError, OSError) as exc:
         raise CheckpointError(f"{path} is not a readable torch checkpoint (truncated or corrupt?): {exc}") from None
@@ -137,7 +139,6 @@ def load_checkpoint(
     size: Optional[str] = None,
     strict: bool = True,
     device: "torch.device | str" = "cpu",
-    trust_checkpoint: bool = False,
 ) -> tuple:
     """Build the SmplerX that `path` holds and load its weights. Returns (model in eval mode, LoadReport).
 
@@ -145,7 +146,7 @@ def load_checkpoint(
     naming both. strict: missing or unexpected keys raise CheckpointError listing them; with
     strict=False they are only reported.
     """
-    raw = read_state_dict(path, trust_checkpoint)
+    raw = read_state_dict(path)
     state, naming, ignored = normalise_keys(raw)
     found = detect_size(state, path)
     if size is not None and C.get_size(size).name != found:
