@@ -1,10 +1,11 @@
 # The two commands of the README:
 #   make demo   set up (.venv, pinned packages, muc_msgs, muc_ros) and run the main job
 #   make test   run the test suite (unit + graph tiers) in that venv
+#   make test-unit   the unit tier only (no processes, no DDS): the quick check while editing
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: demo setup test test-slow bench clean
+.PHONY: demo setup test test-unit test-slow bench clean
 
 demo: setup
 	$(VENV)/bin/muc-ros demo
@@ -15,6 +16,10 @@ setup:
 test:
 	@test -x $(PY) || { echo "no $(VENV): run 'make demo' (or 'make setup') first" >&2; exit 2; }
 	$(PY) -m pytest
+
+test-unit:
+	@test -x $(PY) || { echo "no $(VENV): run 'make demo' (or 'make setup') first" >&2; exit 2; }
+	$(PY) -m pytest -m "not slow and not graph"
 
 test-slow:
 	$(PY) -m pytest -m slow

@@ -8,14 +8,15 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
+from compare import assert_close
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagError, BagReader, BagWriter
 from muc_ros.cli.main import main
-from muc_ros.core.params import ParameterError
 from muc_ros.core.param_file import node_parameters
+from muc_ros.core.params import ParameterError
 from muc_ros.core.replay import replay_bag
 from muc_ros.sim.sim_bag import write_sim_bag
 
@@ -71,6 +72,10 @@ def _topics(path):
         return out, r
 
 
+def _views(path, topic):
+    return [C.view_from_msg(m) for m in _decoded(path, topic)]
+
+
 def _decoded(path, topic):
     with BagReader(path) as r:
         return [r.deserialize(m) for m in r.messages([topic])]
@@ -124,14 +129,14 @@ def test_replay_from_images_reproduces_the_simulated_estimates(tmp_path, image_b
     result = replay_bag(images, tmp_path / "out", pipeline=pipeline, encoder_seed=SEED)
     assert result.inputs == "images" and result.fused == 3
     out, _ = _topics(tmp_path / "out")
-    original, _ = _topics(full)
+    # the simulator poses both cameras' bodies in one batch, replay one image at a time: the same
+    # estimates to float rounding (compare.py), stamps, ids and frames exactly
     for cam in ("cam0", "cam1"):
-        assert [m.data for m in out[f"/{cam}/view_estimate"]] == [m.data for m in original[f"/{cam}/view_estimate"]]
+        assert_close(_views(tmp_path / "out", f"/{cam}/view_estimate"), _views(full, f"/{cam}/view_estimate"), cam)
     assert len(out["/cam0/image"]) == 3 and len(out["/cam0/camera_info"]) == 3
     forced = replay_bag(full, tmp_path / "forced.mcap", pipeline=pipeline, inputs="images", encoder_seed=SEED)
     assert forced.inputs == "images"
-    again, _ = _topics(tmp_path / "forced.mcap")
-    assert [m.data for m in again["/cam1/view_estimate"]] == [m.data for m in original["/cam1/view_estimate"]]
+    assert_close(_views(tmp_path / "forced.mcap", "/cam1/view_estimate"), _views(full, "/cam1/view_estimate"))
     _copy(full, tmp_path / "views_only.mcap", keep=lambda topic: topic.endswith("view_estimate"))
     with pytest.raises(BagError, match="no camera topics: expected sensor_msgs/msg/Image messages"):
         replay_bag(tmp_path / "views_only.mcap", tmp_path / "x.mcap", pipeline=pipeline, inputs="images")
@@ -312,6 +317,7 @@ def test_cli_with_one_worker_writes_what_two_write(tmp_path, views_bag):
                                    atol=1e-6)
 
 
+@pytest.mark.graph
 def test_offline_replay_does_not_load_rclpy():
     code = "import sys, muc_ros.core.replay, muc_ros.sim.sim_bag, muc_ros.bag.info; print('rclpy' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

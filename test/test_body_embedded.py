@@ -47,10 +47,16 @@ def test_layout_is_smplx(data):
 
 
 def test_generation_is_deterministic(data):
+    """The cached file may have been written on another CPU, whose numpy kernels (AVX2, AVX-512, ...)
+    round transcendental functions differently: indices exactly, float64 geometry to 1e-12."""
     again = build_arrays()
     assert sorted(again) == sorted(data)
     for key, value in again.items():
-        assert np.array_equal(value, data[key]), key
+        assert value.shape == data[key].shape and value.dtype == data[key].dtype, key
+        if np.issubdtype(value.dtype, np.floating):
+            np.testing.assert_allclose(value, data[key], rtol=0, atol=1e-12, err_msg=key)
+        else:
+            np.testing.assert_array_equal(value, data[key], err_msg=key)
 
 
 def test_reads_as_a_human(model):
@@ -143,6 +149,7 @@ def test_pose_moves_the_right_parts(model):
     assert d[region == REGION_FACE].max() < 1e-12
 
 
+@pytest.mark.graph
 def test_cache_is_safe_for_concurrent_first_use(tmp_path):
     env = dict(os.environ, MUC_ROS_CACHE=str(tmp_path))
     code = "from muc_ros.body import load_body_model; m = load_body_model(); print(m.num_vertices, m.path)"

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from muc_ros.bag.io import BagReader
@@ -34,6 +35,7 @@ def test_demo_writes_every_file_and_fusion_beats_a_single_view(tmp_path, capsys)
     assert "fused, 3 cameras: PA-MPJPE" in table and "strongest baseline" in table
 
 
+@pytest.mark.graph
 def test_check_lists_models_and_exits_zero():
     result = subprocess.run([sys.executable, "-m", "muc_ros.cli.main", "check"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr

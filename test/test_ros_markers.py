@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -64,14 +62,12 @@ def test_fast_path_deserialises_to_the_plain_message(num_faces, stride):
         assert_same_marker(a, b)
 
 
-def test_full_mesh_fast_path_matches_and_is_fast():
+def test_full_mesh_fast_path_matches_rclpy_s_message():
+    """Same content as the plain rclpy message; its speed is `muc-ros bench --only markers` (a ratio
+    against the plain path in the same run), not a wall-clock budget here."""
     vertices, faces, joints, parents, region = random_body(FULL_VERTICES, FULL_FACES, seed=1)
     layout = MeshLayout.of(faces, len(vertices), region)
-    build = lambda: marker_array_cdr(body_markers(vertices, layout, joints, "cam0", 5, parents=parents))
-    build()
-    t0 = time.perf_counter()
-    cdr = build()
-    fast_ms = (time.perf_counter() - t0) * 1e3
+    cdr = marker_array_cdr(body_markers(vertices, layout, joints, "cam0", 5, parents=parents))
     plain = plain_marker_array(body_markers(vertices, layout, joints, "cam0", 5, parents=parents))
     # same payload as rclpy's own serialisation (padding bytes aside, which rclpy leaves unset)
     assert len(cdr) == len(serialize_message(plain))
@@ -81,7 +77,6 @@ def test_full_mesh_fast_path_matches_and_is_fast():
     assert len(cdr) < 1.6e6  # 24 bytes a corner (float64 points) and one colour a region
     for a, b in zip(fast.markers, plain.markers):
         assert_same_marker(a, b)
-    assert fast_ms < 60, f"fast path took {fast_ms:.1f} ms (budget 15 ms on an idle machine)"
 
 
 def test_triangle_lists_one_per_region_in_its_colour():

@@ -107,17 +107,20 @@ def test_bringup_refuses_a_config_without_fusion(tmp_path):
         read_layout(bad)
 
 
+@pytest.mark.graph
 @pytest.mark.parametrize("node, args, word", [
     ("fusion_node", ["-p", "min_views:=0"], "min_views"),
     ("fusion_node", ["-p", "slop:=fast"], "slop"),
     ("encoder_node", ["-p", "camera_id:=cam0", "-p", "backend:=magic"], "backend"),
     ("encoder_node", ["-p", "camera_id:=cam0", "-p", "box_source:=topic"], "box_source"),
+    ("encoder_node", ["-p", "camera_id:=cam0", "-p", "device:=0"], "device"),
+    ("fusion_node", ["-p", "view_topics:=[bad name!]"], "view_topics"),
 ])
 def test_node_with_invalid_parameter_exits_non_zero_naming_it(node, args, word, ros_domain_env):
     proc = subprocess.run([sys.executable, "-m", f"muc_ros.ros.{node}", "--ros-args", *args],
                           capture_output=True, text=True, timeout=60, env=ros_domain_env)
     assert proc.returncode == 2, proc.stderr
-    assert word in proc.stderr and "allowed" in proc.stderr
+    assert word in proc.stderr and "allowed" in proc.stderr and "Traceback" not in proc.stderr
 
 
 # --- one validation path: types, ROS names, parameter files as rclpy reads them ------------------

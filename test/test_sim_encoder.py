@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from compare import assert_close
 
 from muc_ros.body import load_body_model
 from muc_ros.body.body_io import run_body
@@ -233,9 +234,9 @@ def test_encoder_is_deterministic_and_reproduces_the_dataset(body):
     cam = sample.cameras[1]
     frame2 = ImageFrame(sample.ground_truth.stamp_ns, cam.camera_id, "x", np.zeros((cam.height, cam.width, 3), np.uint8),
                         ground_truth=sample.ground_truth)
-    again = enc2.estimate([frame2])[0]
-    assert np.array_equal(again.params.body_pose, sample.views[1].params.body_pose)
-    assert np.array_equal(again.task_tokens, sample.views[1].task_tokens)
+    again = enc2.estimate([frame2])[0]  # one view here, the sample's views in one batch: equal to float rounding
+    assert_close(again.params, sample.views[1].params, "params")
+    assert_close(again.task_tokens, sample.views[1].task_tokens, "task_tokens")
 
 
 def test_tokens_do_not_carry_the_noise_levels(body):
