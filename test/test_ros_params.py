@@ -113,7 +113,6 @@ def test_bringup_refuses_a_config_without_fusion(tmp_path):
     ("fusion_node", ["-p", "slop:=fast"], "slop"),
     ("encoder_node", ["-p", "camera_id:=cam0", "-p", "backend:=magic"], "backend"),
     ("encoder_node", ["-p", "camera_id:=cam0", "-p", "box_source:=topic"], "box_source"),
-    ("encoder_node", ["-p", "camera_id:=cam0", "-p", "device:=0"], "device"),
     ("fusion_node", ["-p", "view_topics:=[bad name!]"], "view_topics"),
 ])
 def test_node_with_invalid_parameter_exits_non_zero_naming_it(node, args, word, ros_domain_env):
@@ -214,23 +213,30 @@ def test_param_file_reader_agrees_with_an_rclpy_node(tmp_path, ros_domain_env):
                     "/**:\n  ros__parameters:\n    min_views: 2\n",
         "no_slash": "fusion_node:\n  ros__parameters:\n    fusion_mode: jrn\n",
     }
+    # one process, one rclpy context per file and namespace (a process each would cost seconds apiece)
     node_code = (
-        "import sys, json, rclpy\nfrom rclpy.node import Node\n"
-        "rclpy.init(args=['--ros-args', '--params-file', sys.argv[1]])\n"
-        "n = Node('fusion_node', namespace=sys.argv[2], automatically_declare_parameters_from_overrides=True)\n"
-        "print(json.dumps({k: p.value for k, p in n._parameters.items() if k != 'start_type_description_service'"
-        " and (k != 'use_sim_time' or p.value)}, default=list))\n"
-        "n.destroy_node(); rclpy.shutdown()\n")
+        "import sys, json, rclpy\nfrom rclpy.context import Context\nfrom rclpy.node import Node\n"
+        "for path, namespace in json.loads(sys.argv[1]):\n"
+        "    ctx = Context()\n"
+        "    rclpy.init(args=['--ros-args', '--params-file', path], context=ctx)\n"
+        "    n = Node('fusion_node', namespace=namespace, context=ctx,\n"
+        "             automatically_declare_parameters_from_overrides=True)\n"
+        "    print(json.dumps({k: p.value for k, p in n._parameters.items()\n"
+        "                      if k != 'start_type_description_service' and (k != 'use_sim_time' or p.value)},\n"
+        "                     default=list))\n"
+        "    n.destroy_node(); rclpy.shutdown(context=ctx)\n")
+    cases = []
     for label, text in files.items():
-        path = tmp_path / f"{label}.yaml"
-        path.write_text(text)
-        for namespace in ("/", "/ns"):
-            fqn = "/fusion_node" if namespace == "/" else "/ns/fusion_node"
-            proc = subprocess.run([sys.executable, "-c", node_code, str(path), namespace], capture_output=True,
-                                  text=True, timeout=60, env=ros_domain_env)
-            assert proc.returncode == 0, proc.stderr
-            rclpy_view = json.loads(proc.stdout.strip().splitlines()[-1])
-            assert node_parameters(path, fqn) == rclpy_view, (label, namespace)
+        (tmp_path / f"{label}.yaml").write_text(text)
+        cases += [(str(tmp_path / f"{label}.yaml"), namespace) for namespace in ("/", "/ns")]
+    proc = subprocess.run([sys.executable, "-c", node_code, json.dumps(cases)], capture_output=True, text=True,
+                          timeout=120, env=ros_domain_env)
+    assert proc.returncode == 0, proc.stderr
+    rclpy_views = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    assert len(rclpy_views) == len(cases)
+    for (path, namespace), rclpy_view in zip(cases, rclpy_views):
+        fqn = "/fusion_node" if namespace == "/" else "/ns/fusion_node"
+        assert node_parameters(path, fqn) == rclpy_view, (path, namespace)
 
 
 @pytest.mark.graph

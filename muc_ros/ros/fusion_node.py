@@ -92,8 +92,10 @@ class FusionNode(Node):
     def _apply_live(self, values: Dict[str, Any]) -> None:
         """Live parameters: the core takes them between two sets (ValueError: refused, nothing changed)."""
         self.core.reconfigure(FusionSettings.from_params(values), values["fusion_mode"])
+        changed = {k: v for k, v in values.items() if self._values.get(k) != v}
         self._values = values
-        self.get_logger().info(f"parameters changed: slop {values['slop']} s, fusion_mode {values['fusion_mode']}")
+        if changed:
+            self.get_logger().info("parameters changed: " + ", ".join(f"{k} = {v!r}" for k, v in changed.items()))
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
