@@ -18,6 +18,7 @@ from typing import Any, Callable, Deque, Dict, List, Optional, Protocol, Sequenc
 import numpy as np
 
 from muc_ros.core.diagnostics import NodeStats, StatusReport
+from muc_ros.fusion.pipeline import NETWORK_MODES
 from muc_ros.fusion.smoothing import OneEuroConfig, SmplxSmoother
 from muc_ros.geometry.types import NS_PER_S, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
@@ -174,9 +175,9 @@ class FusionCore:
             raise ValueError(f"{', '.join(fixed)}: fixed while the node runs (restart it to change them)")
         if settings.smoothing is not None and self.pose_body is None:
             raise ValueError("smoothing needs pose_body to re-pose the mesh from the smoothed parameters")
-        if fusion_mode is not None and fusion_mode != "average" and getattr(self.pipeline, "model", True) is None:
-            raise ValueError(f"fusion_mode '{fusion_mode}': the node started in 'average' mode and has no fusion "
-                             f"network loaded; restart it with fusion_mode {fusion_mode}")
+        if fusion_mode in NETWORK_MODES and getattr(self.pipeline, "model", True) is None:
+            raise ValueError(f"fusion_mode '{fusion_mode}': the node started in a mode without the fusion network "
+                             f"and has none loaded; restart it with fusion_mode {fusion_mode}")
         if self.batch_size > 1:
             raise ValueError("live changes are for the node (batch_size 1)")
         self._pending = (settings, fusion_mode)
