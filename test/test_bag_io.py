@@ -14,6 +14,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from muc_ros.bag import convert as C
+from muc_ros.bag.images import image_from_msg, image_to_msg
 from muc_ros.bag.io import BagError, BagReader, BagWriter, make_qos
 from muc_ros.bag.typestore import SOURCE_MSG_DIR, UnknownMessageType, build_typestore, ensure_type, muc_typestore
 from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
@@ -110,14 +111,14 @@ def test_bad_messages_raise_invalid_input_naming_the_field():
 
 def test_image_conversions():
     pixels = np.random.default_rng(0).integers(0, 255, (4, 6, 3), dtype=np.uint8)
-    msg = C.image_to_msg(1, "cam0_optical_frame", pixels)
-    np.testing.assert_array_equal(C.image_from_msg(_through_cdr(msg)), pixels)
-    bgr = C.image_to_msg(1, "f", pixels[..., ::-1])
+    msg = image_to_msg(1, "cam0_optical_frame", pixels)
+    np.testing.assert_array_equal(image_from_msg(_through_cdr(msg)), pixels)
+    bgr = image_to_msg(1, "f", pixels[..., ::-1])
     bgr.encoding = "bgr8"
-    np.testing.assert_array_equal(C.image_from_msg(bgr), pixels)
+    np.testing.assert_array_equal(image_from_msg(bgr), pixels)
     bgr.encoding = "16UC1"
-    with pytest.raises(InvalidInput, match="encoding '16UC1' not supported"):
-        C.image_from_msg(bgr)
+    with pytest.raises(InvalidInput, match="encoding '16UC1' cannot be read"):
+        image_from_msg(bgr)
 
 
 def test_muc_types_hash_like_rosidl():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from muc_ros.bag import convert as C
+from muc_ros.bag.images import image_from_msg
 from muc_ros.bag.io import BagReader
 from muc_ros.cli.main import main
 from muc_ros.sim.render import background
@@ -49,7 +50,7 @@ def test_sim_bag_topics_images_and_truth(tmp_path, body_model):
             by_topic.setdefault(m.topic, []).append(r.deserialize(m))
     for cam in ("cam0", "cam1"):
         image, info, view = by_topic[f"/{cam}/image"][0], by_topic[f"/{cam}/camera_info"][0], by_topic[f"/{cam}/view_estimate"][0]
-        pixels = C.image_from_msg(image)
+        pixels = image_from_msg(image)
         assert image.encoding == "rgb8" and pixels.shape[1] <= 96 and pixels.shape[0] <= 72
         assert (info.width // info.binning_x, info.height // info.binning_y) == (image.width, image.height)
         assert (view.image_width, view.image_height) == (info.width, info.height)

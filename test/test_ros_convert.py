@@ -11,6 +11,7 @@ from rclpy.serialization import deserialize_message
 from ros_fakes import fake_view
 from sensor_msgs.msg import Image
 
+from muc_ros.bag.images import image_from_msg
 from muc_ros.core.diagnostics import WARN, StatusReport
 from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput, SmplxParams
 from muc_ros.ros import convert
@@ -35,26 +36,26 @@ RGB = np.arange(2 * 3 * 3, dtype=np.uint8).reshape(2, 3, 3)
     ("mono8", RGB[..., 0], np.repeat(RGB[..., :1], 3, 2)),
 ])
 def test_image_encodings_to_rgb(encoding, pixels, expected):
-    out = convert.image_from_msg(image_msg(encoding, np.ascontiguousarray(pixels), step_pad=2))
+    out = image_from_msg(image_msg(encoding, np.ascontiguousarray(pixels), step_pad=2))
     np.testing.assert_array_equal(out, expected)
     assert out.dtype == np.uint8 and out.shape == (2, 3, 3)
 
 
 def test_unsupported_encoding_and_short_data_are_invalid_input():
     with pytest.raises(InvalidInput) as err:
-        convert.image_from_msg(image_msg("yuv422", RGB))
-    assert err.value.reason == "bad_encoding" and "yuv422" in str(err.value)
+        image_from_msg(image_msg("yuv420", RGB))
+    assert err.value.reason == "bad_encoding" and "yuv420" in str(err.value)
     msg = image_msg("rgb8", RGB)
     msg.data = msg.data[:-1]
     with pytest.raises(InvalidInput) as err:
-        convert.image_from_msg(msg)
+        image_from_msg(msg)
     assert err.value.reason == "wrong_length"
 
 
 def test_image_cdr_round_trip():
     msg = deserialize_message(convert.image_cdr(7, "f", RGB), Image)
     assert (msg.encoding, msg.width, msg.height) == ("rgb8", 3, 2)
-    np.testing.assert_array_equal(convert.image_from_msg(msg), RGB)
+    np.testing.assert_array_equal(image_from_msg(msg), RGB)
 
 
 def test_view_round_trip_through_rclpy():

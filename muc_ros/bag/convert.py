@@ -7,11 +7,12 @@ Stamps are integer nanoseconds; arrays float32 unless the message says otherwise
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
 from muc_ros.bag.typestore import muc_typestore
+from muc_ros.geometry.calibration import CalibrationError, CameraCalibration, checked_calibration
 from muc_ros.geometry.types import (NS_PER_S, BodyGroundTruth, BodyMesh, FusedBody, InvalidInput, SmplxParams,
                                     ViewEstimate)
 
@@ -22,8 +23,12 @@ SMPLX_FIELDS = (
 )
 
 
-def _T(name: str):
+def message_type(name: str):
+    """The rosbags message class of `name` ('sensor_msgs/msg/Image') in muc_typestore()."""
     return muc_typestore().types[name]
+
+
+_T = message_type
 
 
 def stamp_to_ns(stamp) -> int:
@@ -249,45 +254,16 @@ def ground_truth_from_msg(msg) -> BodyGroundTruth:
 
 # --- sensor_msgs -----------------------------------------------------------------------------------
 
-def image_to_msg(stamp_ns: int, frame_id: str, pixels: np.ndarray):
-    """(H, W, 3) uint8 RGB -> sensor_msgs/Image rgb8."""
-    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
-    if pixels.ndim != 3 or pixels.shape[2] != 3:
-        raise InvalidInput(f"image: got shape {pixels.shape}, expected (H, W, 3) RGB", "wrong_length")
-    h, w, _ = pixels.shape
-    return _T("sensor_msgs/msg/Image")(header=header(stamp_ns, frame_id), height=h, width=w, encoding="rgb8",
-                                       is_bigendian=0, step=3 * w, data=pixels.reshape(-1))
-
-
-_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1}
-
-
-def image_from_msg(msg) -> np.ndarray:
-    """sensor_msgs/Image (rgb8, bgr8, rgba8, bgra8 or mono8) -> (H, W, 3) uint8 RGB."""
-    where = f"Image (frame '{msg.header.frame_id}')"
-    channels = _CHANNELS.get(msg.encoding)
-    if channels is None:
-        raise InvalidInput(f"{where}: encoding '{msg.encoding}' not supported (use one of {sorted(_CHANNELS)})",
-                           "bad_encoding")
-    h, w, step = int(msg.height), int(msg.width), int(msg.step)
-    data = np.frombuffer(bytes(msg.data) if not isinstance(msg.data, np.ndarray) else msg.data, np.uint8)
-    if step < w * channels or data.size < h * step:
-        raise InvalidInput(f"{where}: {data.size} bytes for {h}x{w} {msg.encoding} with step {step}", "wrong_length")
-    pixels = data[: h * step].reshape(h, step)[:, : w * channels].reshape(h, w, channels)
-    if msg.encoding == "mono8":
-        return np.repeat(pixels, 3, axis=2)
-    rgb = pixels[..., :3]
-    return np.ascontiguousarray(rgb[..., ::-1] if msg.encoding.startswith("bgr") else rgb)
-
-
-def camera_info_to_msg(stamp_ns: int, frame_id: str, width: int, height: int, intrinsics: np.ndarray):
-    """Pinhole camera without distortion; intrinsics (3, 3) K in pixels."""
+def camera_info_to_msg(stamp_ns: int, frame_id: str, width: int, height: int, intrinsics: np.ndarray,
+                       distortion: Sequence[float] = (0.0, 0.0, 0.0, 0.0, 0.0), distortion_model: str = "plumb_bob"):
+    """sensor_msgs/CameraInfo of an unbinned, uncropped camera: K (3, 3) pixels, D in OpenCV's order."""
     k = np.asarray(intrinsics, np.float64).reshape(3, 3)
     p = np.zeros((3, 4))
     p[:, :3] = k
     return _T("sensor_msgs/msg/CameraInfo")(
-        header=header(stamp_ns, frame_id), height=int(height), width=int(width), distortion_model="plumb_bob",
-        d=np.zeros(5), k=k.reshape(-1), r=np.eye(3).reshape(-1), p=p.reshape(-1), binning_x=0, binning_y=0,
+        header=header(stamp_ns, frame_id), height=int(height), width=int(width), distortion_model=distortion_model,
+        d=np.asarray(distortion, np.float64).reshape(-1), k=k.reshape(-1), r=np.eye(3).reshape(-1), p=p.reshape(-1),
+        binning_x=0, binning_y=0,
         roi=_T("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
     )
 
@@ -296,3 +272,34 @@ def camera_info_intrinsics(msg) -> Optional[np.ndarray]:
     """(3, 3) K of a sensor_msgs/CameraInfo, or None when it is all zeros (uncalibrated)."""
     k = np.asarray(msg.k, np.float64).reshape(3, 3)
     return None if not np.any(k) else k
+
+
+def camera_info_from_msg(msg, camera_id: str = "") -> Optional[CameraCalibration]:
+    """sensor_msgs/CameraInfo -> the calibration of the images it describes, or None when K is all
+    zeros (an uncalibrated camera).
+
+    As image_geometry's PinholeCameraModel: K is the full sensor's; binning_x / binning_y (0 or 1 =
+    none) divide it and the image size, the ROI's offset moves the principal point and its size
+    (when not 0) is the image's. D stays as given (normalised coordinates). Raises InvalidInput
+    (reason "bad_camera_info") for NaN, a non-pinhole K, an unknown model or a wrong D length.
+    """
+    where = f"CameraInfo (frame '{msg.header.frame_id}')"
+    k = np.asarray(msg.k, np.float64).reshape(-1)
+    d = np.asarray(msg.d, np.float64).reshape(-1)
+    if k.size != 9 or not np.all(np.isfinite(k)) or not np.all(np.isfinite(d)):
+        raise InvalidInput(f"{where}: k must be 9 finite numbers and d finite", "bad_camera_info")
+    if not np.any(k):
+        return None
+    bx, by = max(1, int(msg.binning_x)), max(1, int(msg.binning_y))
+    roi = msg.roi
+    width = int(roi.width) if int(roi.width) else int(msg.width)
+    height = int(roi.height) if int(roi.height) else int(msg.height)
+    scale = np.array([[1.0 / bx, 0.0, -float(roi.x_offset) / bx], [0.0, 1.0 / by, -float(roi.y_offset) / by],
+                      [0.0, 0.0, 1.0]])
+    model = str(msg.distortion_model) or "plumb_bob"
+    calibration = CameraCalibration(name=camera_id or msg.header.frame_id, width=width // bx, height=height // by,
+                                    K=scale @ k.reshape(3, 3), distortion=d, distortion_model=model)
+    try:
+        return checked_calibration(calibration, where)
+    except CalibrationError as exc:
+        raise InvalidInput(str(exc), "bad_camera_info") from None

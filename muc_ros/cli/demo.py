@@ -85,6 +85,7 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
                   errors: Dict[str, Dict[str, float]]) -> Path:
     """Contact sheet of the middle fused frame (see muc_ros.eval.contact_sheet)."""
     from muc_ros.bag import convert as C
+    from muc_ros.bag.images import image_from_msg
     from muc_ros.bag.io import BagReader
     from muc_ros.eval.contact_sheet import CameraPanel, write_contact_sheet
 
@@ -106,7 +107,7 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
             elif C.stamp_to_ns(msg.header.stamp) != body.stamp_ns:
                 continue
             elif message.msgtype == "sensor_msgs/msg/Image":
-                images[camera] = C.image_from_msg(msg)
+                images[camera] = image_from_msg(msg)
             elif message.msgtype == VIEW_TYPE:
                 estimates[camera] = C.view_from_msg(msg)
             else:

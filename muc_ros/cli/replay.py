@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any, Dict, List
 
@@ -28,18 +29,39 @@ def collect_params(args: argparse.Namespace) -> Dict[str, Any]:
     return params
 
 
+def two_significant(value: float) -> str:
+    """0.0873 -> '0.087', 1.54 -> '1.5', 12.3 -> '12', 154 -> '150'."""
+    if not math.isfinite(value) or value <= 0:
+        return f"{value:g}"
+    digits = 1 - int(math.floor(math.log10(value)))
+    rounded = round(value, digits)
+    return f"{rounded:.{max(digits, 0)}f}"
+
+
 def summary_lines(result) -> List[str]:
     lines = [
         f"wrote {result.output}: {result.fused} fused bodies from {len(result.view_topics)} view topics "
-        f"({result.inputs}: {', '.join(result.view_topics)})",
-        f"speed: {result.bag_s:.2f} s of bag in {result.wall_s:.2f} s = {result.realtime_factor:.1f}x real time",
+        f"({result.inputs}{', encoder ' + result.encoder if result.encoder else ''}: {', '.join(result.view_topics)})",
+        f"speed: {result.bag_s:.2f} s of bag in {result.wall_s:.2f} s = {two_significant(result.realtime_factor)}x "
+        "real time",
     ]
     counters = result.stats.counters
     lines.append(f"sets fused: {counters.get('sets_fused', 0)}, partial: {counters.get('partial_sets', 0)}")
     dropped = {k: v for k, v in sorted(result.dropped.items()) if v}
     if dropped:
         lines.append("dropped: " + ", ".join(f"{k} {v}" for k, v in dropped.items()))
+    without_person = counters.get("frames_without_person", 0)
+    if without_person:
+        lines.append(f"images without a person: {without_person}")
     return lines
+
+
+def nothing_fused(result) -> str:
+    """Why a replay fused nothing: the warnings' kinds and counts with the first message of each."""
+    reasons = [f"{kind} x{count}: {first}" for kind, (count, first) in sorted(result.warnings.items())]
+    if result.stats.counters.get("frames_without_person"):
+        reasons.append(f"{result.stats.counters['frames_without_person']} images without a person")
+    return "nothing was fused" + (" (" + "; ".join(reasons) + ")" if reasons else "")
 
 
 def run_replay(args: argparse.Namespace) -> int:
@@ -56,13 +78,20 @@ def run_replay(args: argparse.Namespace) -> int:
                 bar.total = total
                 bar.update(n)
 
+            def warn(message: str) -> None:
+                bar.write(f"muc-ros replay: warning: {message}", file=sys.stderr)
+
             result = replay_bag(args.bag, args.out, params=params, inputs=args.inputs, encoder=args.encoder,
                                 encoder_seed=args.encoder_seed, overwrite=args.force, progress=progress,
-                                workers=args.workers or REPLAY_WORKERS)
-    except (BagError, ParameterError, ValueError) as exc:
+                                workers=args.workers or REPLAY_WORKERS, image_transport=args.image_transport,
+                                warn=warn)
+    except (BagError, ParameterError, ValueError) as exc:  # CheckpointError is a ValueError
         print(f"muc-ros replay: {exc}; no output written", file=sys.stderr)
         return 1
     print("\n".join(summary_lines(result)))
+    if result.fused == 0:
+        print(f"muc-ros replay: {nothing_fused(result)}", file=sys.stderr)
+        return 1
     if result.ground_truth:
         from muc_ros.eval.body_metrics import metric_table, read_views_and_truth
 
@@ -90,7 +119,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--inputs", choices=("auto", "views", "images"), default="auto",
                    help="fuse the bag's ViewEstimates ('views'), run the encoder on its images first ('images'), "
                         "or 'auto': views when there are any (default)")
-    p.add_argument("--encoder", default="simulated", help="encoder backend for --inputs images (default simulated)")
+    p.add_argument("--encoder", default=None,
+                   help="encoder backend for images (default: 'simulated' when the bag has /ground_truth, else "
+                        "'landmarks'); for views the fusion checkpoint follows the views' encoder_name")
+    p.add_argument("--image-transport", choices=("auto", "raw", "compressed"), default="auto",
+                   help="read each camera's sensor_msgs/Image ('raw') or its <image>/compressed CompressedImage "
+                        "('compressed'); 'auto' takes raw where a camera has both (default)")
     p.add_argument("--encoder-seed", type=int, default=0,
                    help="seed of the simulated encoder (use the bag's --seed to reproduce `muc-ros sim`)")
     add_threads_option(p)

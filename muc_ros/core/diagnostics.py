@@ -59,6 +59,7 @@ class NodeStats:
         self._rates: Dict[str, RateMeter] = {}
         self.counters: Counter = Counter()
         self.drops: Counter = Counter()
+        self.notes: Dict[str, str] = {}
         self._latency: Deque[float] = deque(maxlen=latency_window)
 
     def expect(self, sources) -> None:
@@ -78,6 +79,11 @@ class NodeStats:
     def drop(self, reason: str, n: int = 1) -> None:
         with self._lock:
             self.drops[reason] += n
+
+    def note(self, key: str, value: str) -> None:
+        """A state worth reporting as it is (e.g. where the intrinsics come from), in the output status."""
+        with self._lock:
+            self.notes[key] = str(value)
 
     def latency(self, ms: float) -> None:
         with self._lock:
@@ -103,6 +109,7 @@ class NodeStats:
         rates = self.rates(now_ns)
         with self._lock:
             counters = dict(self.counters)
+            notes = dict(self.notes)
             drops = Counter(self.drops)
         drops.update(extra_drops or {})
         lat = self.latency_percentiles()
@@ -113,6 +120,7 @@ class NodeStats:
             {f"rate_hz.{name}": f"{r:.2f}" for name, r in rates.items()},
         )
         out_values = {name: str(v) for name, v in sorted(counters.items())}
+        out_values.update(sorted(notes.items()))
         if lat is not None:
             out_values.update({"latency_ms.p50": f"{lat[0]:.2f}", "latency_ms.p95": f"{lat[1]:.2f}"})
         output = StatusReport(f"{self.node_name}: output", self.node_name, OK, "ok", out_values)

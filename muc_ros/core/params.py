@@ -79,6 +79,15 @@ ENCODER_PARAMS: Tuple[ParamSpec, ...] = (
               choices=("full_frame", "topic")),
     ParamSpec("body_model_path", "", "SMPL-X model file (.npz) for backends that pose a body ('' = the "
               "embedded default)"),
+    ParamSpec("image_transport", "raw", "how images arrive, as image_transport names it: 'raw' subscribes "
+              "`image` (sensor_msgs/Image, any sensor_msgs/image_encodings colour or mono format), 'compressed' "
+              "subscribes `image/compressed` (sensor_msgs/CompressedImage, jpeg or png)",
+              choices=("raw", "compressed")),
+    ParamSpec("camera_info_topic", "camera_info", "sensor_msgs/CameraInfo topic of this camera (K, D, binning, "
+              "ROI), paired with each image by the nearest stamp ('' = none: assume the backend's field of view)"),
+    ParamSpec("camera_info_wait", 1.0, "seconds of images that wait for the first CameraInfo before the "
+              "encoder goes on with its assumed field of view", check=_non_negative,
+              allowed="a number >= 0 (seconds)"),
     ParamSpec("ground_truth_queue", 30, "simulated backend: images or ground-truth messages kept while "
               "waiting for their partner with the same stamp",
               check=lambda v: isinstance(v, int) and v >= 1, allowed="an integer >= 1"),

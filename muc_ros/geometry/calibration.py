@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
+import cv2
 import numpy as np
 import torch
 import yaml
@@ -83,6 +84,20 @@ class CameraCalibration:
             raise CalibrationError(f"camera '{self.name}': cannot scale to {width} x {height} pixels")
         scale = np.diag([width / self.width, height / self.height, 1.0])
         return replace(self, width=int(width), height=int(height), K=scale @ self.K)
+
+
+def undistort_points(calibration: CameraCalibration, pixels: np.ndarray) -> np.ndarray:
+    """(N, 2) pixels of the distorted image -> (N, 2) float32 normalised ray coordinates (x/z, y/z)
+    with the lens distortion removed (OpenCV's iterative undistortion; fisheye for 'equidistant')."""
+    pts = np.asarray(pixels, np.float64).reshape(-1, 1, 2)
+    if not np.any(calibration.distortion):
+        k = calibration.K
+        return ((pts.reshape(-1, 2) - k[:2, 2]) / [k[0, 0], k[1, 1]]).astype(np.float32)
+    if calibration.distortion_model == "equidistant":
+        out = cv2.fisheye.undistortPoints(pts, calibration.K, calibration.distortion)
+    else:
+        out = cv2.undistortPoints(pts, calibration.K, calibration.distortion)
+    return out.reshape(-1, 2).astype(np.float32)
 
 
 def read_calibration(path: "str | Path") -> List[CameraCalibration]:
@@ -164,7 +179,7 @@ def _qca_camera(element, index: int, source: str) -> CameraCalibration:
     world_T_camera = np.eye(4)
     world_T_camera[:3, :3] = _orthonormal(rotation, where).T @ _QUALISYS_TO_OPTICAL
     world_T_camera[:3, 3] = position_mm / 1000.0
-    return _checked(CameraCalibration(name=name, width=width, height=height, K=k,
+    return checked_calibration(CameraCalibration(name=name, width=width, height=height, K=k,
                                       distortion=np.array([k1, k2, p1, p2, k3]),
                                       world_T_camera=world_T_camera), where)
 
@@ -213,7 +228,7 @@ def _toml_camera(key: str, table: dict, source: str) -> CameraCalibration:
     pose = None
     if "rotation" in table or "translation" in table:
         pose = _pose_from_world_to_camera(table.get("rotation"), table.get("translation"), where)
-    return _checked(CameraCalibration(
+    return checked_calibration(CameraCalibration(
         name=name, width=int(round(size[0])), height=int(round(size[1])),
         K=_array(table.get("matrix"), (3, 3), "matrix", where), distortion=distortion,
         distortion_model="equidistant" if table.get("fisheye", False) else "plumb_bob",
@@ -261,7 +276,7 @@ def parse_camera_yaml(text: str, source: str = "<yaml>") -> CameraCalibration:
     if values["R"] is not None or values["T"] is not None:
         pose = _pose_from_world_to_camera(values["R"], values["T"], where)
     model = str(data.get("distortion_model", "plumb_bob"))
-    return _checked(CameraCalibration(
+    return checked_calibration(CameraCalibration(
         name=name, width=width, height=height, K=_array(_ros_matrix(values["K"]), (3, 3), "camera_matrix", where),
         distortion=_array(_ros_matrix(values["D"] if values["D"] is not None else []), None, "distortion", where),
         distortion_model=model, world_T_camera=pose), where)
@@ -327,7 +342,8 @@ def _pose_from_world_to_camera(rotation, translation, where: str) -> np.ndarray:
     return out
 
 
-def _checked(calibration: CameraCalibration, where: str) -> CameraCalibration:
+def checked_calibration(calibration: CameraCalibration, where: str) -> CameraCalibration:
+    """`calibration` when its size, K and distortion are usable; CalibrationError naming `where` otherwise."""
     c = calibration
     if c.width <= 0 or c.height <= 0:
         raise CalibrationError(f"{where}: image size {c.width} x {c.height}, expected positive")

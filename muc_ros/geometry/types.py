@@ -8,9 +8,12 @@ otherwise; rotations are axis-angle in radians, lengths in metres. Stamps are in
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Dict, List, Optional, Sequence
+from typing import TYPE_CHECKING, Dict, List, Optional, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from muc_ros.geometry.calibration import CameraCalibration
 
 NS_PER_S = 1_000_000_000  # stamps and durations are integer nanoseconds everywhere
 NUM_BODY_JOINTS = 21
@@ -226,7 +229,10 @@ class BodyGroundTruth:
 class ImageFrame:
     """One camera image handed to an encoder backend.
 
-    pixels: (H, W, 3) uint8 RGB. ground_truth is set only where a simulated backend needs it.
+    pixels: (H, W, 3) uint8 RGB. camera: this image's calibration (from its CameraInfo: K for this
+    image's pixels, binning and ROI applied, and the distortion), None when unknown (backends then
+    use their own intrinsics or an assumed field of view). ground_truth is set only where a
+    simulated backend needs it.
     """
 
     stamp_ns: int
@@ -234,6 +240,7 @@ class ImageFrame:
     frame_id: str
     pixels: np.ndarray
     ground_truth: Optional[BodyGroundTruth] = None
+    camera: Optional["CameraCalibration"] = None
 
 
 def stack_params(params: Sequence[SmplxParams]) -> Dict[str, np.ndarray]:

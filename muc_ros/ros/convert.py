@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Any, Dict, List, Type
 
 from muc_ros.bag import convert as bag_convert
+from muc_ros.bag import images as bag_images
 from muc_ros.bag.typestore import muc_typestore
 from muc_ros.core.diagnostics import StatusReport
 from muc_ros.core.human_outputs import HumanOutputs
@@ -22,7 +23,6 @@ view_from_msg = bag_convert.view_from_msg
 fused_from_msg = bag_convert.fused_from_msg
 mesh_from_msg = bag_convert.mesh_from_msg
 ground_truth_from_msg = bag_convert.ground_truth_from_msg
-image_from_msg = bag_convert.image_from_msg
 stamp_to_ns = bag_convert.stamp_to_ns
 
 _WRITERS: Dict[type, tuple] = {
@@ -45,7 +45,7 @@ def to_cdr(value: Any) -> bytes:
 
 def image_cdr(stamp_ns: int, frame_id: str, pixels) -> bytes:
     """(H, W, 3) uint8 RGB -> serialised sensor_msgs/Image (rgb8)."""
-    return bytes(muc_typestore().serialize_cdr(bag_convert.image_to_msg(stamp_ns, frame_id, pixels),
+    return bytes(muc_typestore().serialize_cdr(bag_images.image_to_msg(stamp_ns, frame_id, pixels),
                                                "sensor_msgs/msg/Image"))
 
 

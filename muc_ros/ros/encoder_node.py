@@ -3,6 +3,10 @@
     ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 -r ground_truth:=/ground_truth \
         -p camera_id:=cam0 -p backend:=simulated
 
+Images arrive as sensor_msgs/Image on `image` (image_transport 'raw') or as CompressedImage on
+`image/compressed` ('compressed'); `camera_info` (parameter camera_info_topic) gives each image's
+calibration. Both go straight into EncoderCore, as in offline replay.
+
 With the simulated backend it also subscribes `ground_truth` (muc_msgs/BodyGroundTruth) and pairs
 it with the images by stamp; the rig has one such topic (`muc-ros sim` writes /ground_truth), hence
 the remap out of the camera's namespace. With box_source 'topic' it subscribes `person_box`
@@ -20,7 +24,7 @@ from muc_msgs.msg import BodyGroundTruth as BodyGroundTruthMsg
 from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from muc_ros.core.backends import create_backend
 from muc_ros.core.diagnostics import NodeStats, ThrottledLog
@@ -79,19 +83,31 @@ class EncoderNode(Node):
         self.camera_id = values["camera_id"]
         warn = ThrottledLog(self.get_logger().warning, period_s=5.0)
         self.stats = NodeStats(self.get_fully_qualified_name())
+        image_topic = self.resolve_topic_name("image")
+        if values["image_transport"] == "compressed":  # image_transport's name for the compressed stream
+            image_topic, image_type = image_topic.rstrip("/") + "/compressed", CompressedImage
+        else:
+            image_type = Image
+        info_topic = self.resolve_topic_name(values["camera_info_topic"]) if values["camera_info_topic"] else ""
         self.core = EncoderCore(self.camera_id, backend, self.stats, warn,
                                 needs_ground_truth=values["backend"] in GROUND_TRUTH_BACKENDS,
-                                queue=values["ground_truth_queue"])
+                                queue=values["ground_truth_queue"], use_camera_info=bool(info_topic),
+                                camera_info_wait_ns=int(values["camera_info_wait"] * 1e9),
+                                say=self.get_logger().info, camera_info_source=info_topic)
         out_qos = qos(values, "qos")
         self._pub = self.create_publisher(ViewEstimateMsg, "view_estimate", out_qos)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(Image, "image", self._on_image, qos(values, "image_qos"))
+        self.create_subscription(image_type, image_topic, self._on_image, qos(values, "image_qos"))
+        if info_topic:
+            self.create_subscription(CameraInfo, info_topic, self._on_camera_info, qos(values, "image_qos"))
         if self.core.needs_ground_truth:
             self.create_subscription(BodyGroundTruthMsg, "ground_truth", self._on_ground_truth, out_qos)
         if self._boxes is not None:
             self.create_subscription(PolygonStamped, "person_box", self._on_box, QoSProfile(depth=10))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        self.get_logger().info(f"camera '{self.camera_id}': encoder '{values['backend']}' on {values['device']}")
+        self.get_logger().info(f"camera '{self.camera_id}': encoder '{values['backend']}' on {values['device']}, "
+                               f"images on {image_topic} ({image_type.__name__}), camera info on "
+                               f"{info_topic or '(none: assumed field of view)'}")
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -100,14 +116,11 @@ class EncoderNode(Node):
         for view in views:
             self._pub.publish(convert.to_cdr(view))
 
-    def _on_image(self, msg: Image) -> None:
-        try:
-            pixels = convert.image_from_msg(msg)
-        except InvalidInput as exc:
-            self.core.reject("image", exc)
-            return
-        self._publish(self.core.on_image(convert.stamp_to_ns(msg.header.stamp), msg.header.frame_id, pixels,
-                                         self._now_ns()))
+    def _on_image(self, msg) -> None:
+        self._publish(self.core.on_image_msg(msg, self._now_ns()))
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        self._publish(self.core.on_camera_info_msg(msg, self._now_ns()))
 
     def _on_ground_truth(self, msg: BodyGroundTruthMsg) -> None:
         try:

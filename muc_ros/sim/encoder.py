@@ -7,8 +7,9 @@ difficulty, depth ambiguity, structured failures, a shared bias); tokens and the
 joint_confidence follow muc_ros.sim.tokens. Output is deterministic for a (seed, stamp, camera id)
 triple.
 
-Intrinsics: pass `intrinsics={camera_id: (fx, fy, cx, cy)}` (pixels) for the rig's cameras; a
-camera without an entry gets fx = fy = width / (2 tan(30 deg)) (60 degree horizontal field of view)
+Intrinsics: the frame's own calibration (ImageFrame.camera, from its CameraInfo) when it has one,
+else `intrinsics={camera_id: (fx, fy, cx, cy)}` (pixels) given for the rig's cameras; a camera
+without either gets fx = fy = width / (2 tan(30 deg)) (60 degree horizontal field of view)
 and the principal point at the image centre.
 """
 
@@ -60,7 +61,9 @@ class SimulatedEncoder(EncoderBackend):
             raise InvalidInput(f"simulated encoder: ground truth at stamp {frame.stamp_ns} has no camera "
                                f"'{frame.camera_id}' (has {', '.join(gt.camera_ids)})", "unknown_camera")
         height, width = frame.pixels.shape[:2]
-        if frame.camera_id in self.intrinsics:
+        if frame.camera is not None:  # the image's own CameraInfo
+            fx, fy, cx, cy = (float(frame.camera.K[i, j]) for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
+        elif frame.camera_id in self.intrinsics:
             fx, fy, cx, cy = self.intrinsics[frame.camera_id]
         else:
             fx = fy = 0.5 * width / np.tan(np.deg2rad(0.5 * DEFAULT_HFOV_DEG))

@@ -21,6 +21,7 @@ from typing import Callable, Optional, Tuple
 import numpy as np
 
 from muc_ros.bag import convert as C
+from muc_ros.bag.images import image_to_msg
 from muc_ros.bag.io import BagWriter, make_qos
 from muc_ros.geometry.types import NS_PER_S
 from muc_ros.sim.render import face_colours, render_view
@@ -97,7 +98,7 @@ def write_sim_bag(out: Path | str, num_cameras: int = 4, seconds: float = 5.0, f
                     pixels = render_view(c.to_camera(vertices), faces, k, sizes[c.camera_id], colours)
                     info = C.camera_info_to_msg(t, frame.frame_id, c.width, c.height, c.K)
                     info.binning_x = info.binning_y = b
-                    writer.write_msg(f"/{c.camera_id}/image", t, C.image_to_msg(t, frame.frame_id, pixels))
+                    writer.write_msg(f"/{c.camera_id}/image", t, image_to_msg(t, frame.frame_id, pixels))
                     writer.write_msg(f"/{c.camera_id}/camera_info", t, info)
                 if view is not None:
                     writer.write_msg(f"/{c.camera_id}/view_estimate", t, C.view_to_msg(view))

@@ -26,8 +26,10 @@ class LandmarkEncoder(EncoderBackend):
     """See the module docstring.
 
     body_model / body_model_path: the SMPL-X body (None: the embedded default model).
-    intrinsics: {camera_id: (fx, fy, cx, cy)} pixels where known; other cameras are assumed to
-    have a `hfov_deg` horizontal field of view and the principal point at the image centre.
+    Intrinsics: a frame's own calibration (ImageFrame.camera, from its CameraInfo; the detected
+    points are undistorted with it) when it has one, else intrinsics: {camera_id: (fx, fy, cx, cy)}
+    pixels where given; other cameras are assumed to have a `hfov_deg` horizontal field of view
+    and the principal point at the image centre.
     static_image_mode: run MediaPipe's detector on every image (deterministic per image) instead
     of tracking the person from frame to frame. warm_start: start each camera's fits (body, hands,
     face) from its previous frame's solution. solution: "holistic" (pose, hands and face mesh,
@@ -66,7 +68,7 @@ class LandmarkEncoder(EncoderBackend):
                                    "uint8 RGB", "bad_image")
             landmarks = self.detector.detect(frame.camera_id, pixels)
             if landmarks is not None:
-                views.append(ViewInput(frame.stamp_ns, frame.camera_id, frame.frame_id, landmarks))
+                views.append(ViewInput(frame.stamp_ns, frame.camera_id, frame.frame_id, landmarks, frame.camera))
                 slots.append(k)
         out: List[Optional[ViewEstimate]] = [None] * len(frames)
         for k, estimate in zip(slots, self.estimator.estimate(views)):

@@ -26,6 +26,7 @@ from muc_ros.encoder.landmarks.topology import (
     body_pose_limits,
     joint_evidence_matrix,
 )
+from muc_ros.geometry.calibration import CameraCalibration, undistort_points
 from muc_ros.geometry.cameras import Camera, assumed_camera, virtual_camera
 from muc_ros.geometry.rotations import matrix_to_axis_angle
 from muc_ros.geometry.types import SmplxParams, ViewEstimate
@@ -43,12 +44,14 @@ MIN_PLACEMENT_WEIGHT = 0.05  # a landmark counts towards placing the body from t
 
 @dataclass
 class ViewInput:
-    """One view to estimate: its stamp, camera id, optical frame and landmarks."""
+    """One view to estimate: its stamp, camera id, optical frame, landmarks and, where known, the
+    image's calibration (K for its pixels and the lens distortion, from its CameraInfo)."""
 
     stamp_ns: int
     camera_id: str
     frame_id: str
     landmarks: PoseLandmarks
+    camera: Optional[CameraCalibration] = None
 
 
 class LandmarkEstimator:
@@ -83,8 +86,12 @@ class LandmarkEstimator:
         lo, hi = body_pose_limits()
         self._head_limits = (lo[3 * (HEAD - 1):3 * HEAD], hi[3 * (HEAD - 1):3 * HEAD])
 
-    def camera_for(self, camera_id: str, width: int, height: int) -> Camera:
-        """The pinhole camera assumed for an image of this size."""
+    def camera_for(self, camera_id: str, width: int, height: int,
+                   calibration: Optional[CameraCalibration] = None) -> Camera:
+        """The pinhole camera of an image of this size: its own calibration, else the intrinsics given
+        for the camera, else the assumed field of view."""
+        if calibration is not None:
+            return calibration.camera(camera_id)
         if camera_id not in self.intrinsics:
             return assumed_camera(camera_id, width, height, self.hfov_deg)
         fx, fy, cx, cy = (float(v) for v in self.intrinsics[camera_id])
@@ -106,6 +113,9 @@ class LandmarkEstimator:
         """The fit's inputs for these views (rays through each view's assumed or given camera)."""
         rays = []
         for v in views:
+            if v.camera is not None:  # lens distortion removed from the detected points
+                rays.append(undistort_points(v.camera, v.landmarks.image_xy))
+                continue
             cam = self.camera_for(v.camera_id, v.landmarks.width, v.landmarks.height)
             rays.append((v.landmarks.image_xy - np.array([cam.cx, cam.cy])) / np.array([cam.fx, cam.fy]))
 
@@ -154,7 +164,7 @@ class LandmarkEstimator:
         lm = view.landmarks
         if int((LANDMARK_FIT_WEIGHT * lm.visibility * lm.presence >= MIN_PLACEMENT_WEIGHT).sum()) < 3:
             return None
-        cam = self.camera_for(view.camera_id, lm.width, lm.height)
+        cam = self.camera_for(view.camera_id, lm.width, lm.height, view.camera)
         transl = result.transl[index].numpy()
         root_camera = self._root_rest + transl
         seen = lm.presence * (lm.visibility > 0.3)
@@ -214,7 +224,7 @@ class LandmarkEstimator:
         """One ViewEstimate (or None, see build) per view, same order."""
         if not views:
             return []
-        views = [ViewInput(v.stamp_ns, v.camera_id, v.frame_id, v.landmarks.validated()) for v in views]
+        views = [ViewInput(v.stamp_ns, v.camera_id, v.frame_id, v.landmarks.validated(), v.camera) for v in views]
         parts = self.parts.fit([(v.camera_id, v.stamp_ns, v.landmarks) for v in views])
         return [self.build(v, *fitted, p) for v, fitted, p in zip(views, self.fit(views), parts)]
 
