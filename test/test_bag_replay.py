@@ -132,7 +132,7 @@ def test_replay_from_images_reproduces_the_simulated_estimates(tmp_path, image_b
     again, _ = _topics(tmp_path / "forced.mcap")
     assert [m.data for m in again["/cam1/view_estimate"]] == [m.data for m in original["/cam1/view_estimate"]]
     _copy(full, tmp_path / "views_only.mcap", keep=lambda topic: topic.endswith("view_estimate"))
-    with pytest.raises(BagError, match="no camera topics: expected sensor_msgs/msg/Image messages"):
+    with pytest.raises(BagError, match="no camera topics: expected sensor_msgs/msg/Image or sensor_msgs/msg/CompressedImage messages"):
         replay_bag(tmp_path / "views_only.mcap", tmp_path / "x.mcap", pipeline=pipeline, inputs="images")
 
 

@@ -158,7 +158,8 @@ def test_encoder_node_pairs_images_with_ground_truth_and_survives_bad_input(tmp_
     assert [v["stamp_ns"] for v in views] == [start + k * 100_000_000 for k in range(1, frames + 1)]
     assert all(v["frame_id"] == "cam0_optical_frame" and v["camera_id"] == "cam0" for v in views)
     log = g.output("encoder")
-    assert "yuv422" in log and "NaN" in log  # both bad messages were reported, and the node kept going
+    assert "32FC1" in log and "NaN" in log  # both bad messages were reported, and the node kept going
+    assert "no CameraInfo on '/cam0/camera_info'" in log  # said once, then the assumed field of view
 
 
 def test_bringup_starts_every_node_and_stops_cleanly_on_sigterm(tmp_path, ros_domain_env):

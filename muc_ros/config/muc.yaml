@@ -12,7 +12,9 @@
 # remappings work. Times are seconds, rates Hz.
 
 # ---- encoder nodes: one per camera namespace --------------------------------------------------------
-# Topics (relative to the namespace): in  image (sensor_msgs/Image rgb8, bgr8, rgba8, bgra8 or mono8),
+# Topics (relative to the namespace): in  image (sensor_msgs/Image, any sensor_msgs/image_encodings
+#   colour or mono format) or image/compressed (sensor_msgs/CompressedImage jpeg / png, with
+#   image_transport: compressed), camera_info (sensor_msgs/CameraInfo: K, D, binning, ROI),
 #   ground_truth (muc_msgs/BodyGroundTruth, simulated backend only), person_box
 #   (geometry_msgs/PolygonStamped, box_source topic only); out view_estimate (muc_msgs/ViewEstimate,
 #   header copied from the image), /diagnostics.
@@ -26,6 +28,10 @@
     device: cpu                 # torch device: cpu | cuda | cuda:<index>
     box_source: full_frame      # person box: full_frame (whole image) | topic (person_box topic)
     body_model_path: ""         # SMPL-X .npz for backends that pose a body ("" = embedded default)
+    image_transport: raw        # raw: subscribe image (Image) | compressed: image/compressed (CompressedImage)
+    camera_info_topic: camera_info  # CameraInfo paired with each image by nearest stamp ("" = none: the
+                                #   backend assumes its field of view, said once in the log and diagnostics)
+    camera_info_wait: 1.0       # seconds of images that wait for the first CameraInfo before going on without
     ground_truth_queue: 30      # simulated: images / ground truths held while waiting for a partner
     image_qos:
       reliability: best_effort  # image subscription: best_effort (sensor data) | reliable

@@ -60,6 +60,7 @@ class EncoderCore:
         self._truths: "OrderedDict[int, BodyGroundTruth]" = OrderedDict()
         self._infos: Deque[Tuple[int, Optional[CameraCalibration], Tuple[int, int]]] = deque(maxlen=queue)
         self._waiting: List[ImageFrame] = []  # images held for the first CameraInfo
+        self._waiting_since_ns = 0
         self._assumed = False
         self._last_stamp: Optional[int] = None
         stats.expect(["image"] + (["camera_info"] if use_camera_info else [])
@@ -88,9 +89,21 @@ class EncoderCore:
         frame = ImageFrame(stamp_ns=stamp_ns, camera_id=self.camera_id, frame_id=frame_id, pixels=pixels)
         if not self.use_camera_info or self._assumed or self._infos:
             return self._with_truth(self._with_camera(frame))
+        if not self._waiting:
+            self._waiting_since_ns = now_ns
         self._waiting.append(frame)
         if stamp_ns - self._waiting[0].stamp_ns < self.camera_info_wait_ns and len(self._waiting) <= self.queue:
             return []
+        return self._go_on_without_camera_info()
+
+    def tick(self, now_ns: int) -> List[ViewEstimate]:
+        """The clock moved on (the node's timer): images that waited `camera_info_wait_ns` of clock
+        time for a first CameraInfo go on without one (a camera that sends a few images and stops)."""
+        if self._waiting and now_ns - self._waiting_since_ns >= self.camera_info_wait_ns:
+            return self._go_on_without_camera_info()
+        return []
+
+    def _go_on_without_camera_info(self) -> List[ViewEstimate]:
         self._assumed = True
         self.stats.note(INTRINSICS_NOTE, "assumed field of view (no camera_info received)")
         self.say(f"camera '{self.camera_id}': no CameraInfo on '{self.camera_info_source}' within "
@@ -132,11 +145,7 @@ class EncoderCore:
 
     def flush(self) -> List[ViewEstimate]:
         """At the end of a recording: images still waiting for a first CameraInfo go on without one."""
-        if not self._waiting:
-            return []
-        self._assumed = True
-        self.stats.note(INTRINSICS_NOTE, "assumed field of view (no camera_info received)")
-        return self._release_waiting()
+        return self._go_on_without_camera_info() if self._waiting else []
 
     def reject(self, source: str, error: InvalidInput) -> List[ViewEstimate]:
         """Count and (throttled) warn about a bad message; nothing to publish."""

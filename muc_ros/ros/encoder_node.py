@@ -39,6 +39,7 @@ from muc_ros.ros.spin import run_nodes
 
 GROUND_TRUTH_BACKENDS = ("simulated",)
 DIAGNOSTICS_PERIOD_S = 1.0
+CAMERA_INFO_TICK_S = 0.1  # how often images waiting for a first CameraInfo are checked against the clock
 
 
 #: encoder parameter -> (backend keyword, value meaning "the backend's default")
@@ -83,31 +84,33 @@ class EncoderNode(Node):
         self.camera_id = values["camera_id"]
         warn = ThrottledLog(self.get_logger().warning, period_s=5.0)
         self.stats = NodeStats(self.get_fully_qualified_name())
-        image_topic = self.resolve_topic_name("image")
-        if values["image_transport"] == "compressed":  # image_transport's name for the compressed stream
-            image_topic, image_type = image_topic.rstrip("/") + "/compressed", CompressedImage
-        else:
-            image_type = Image
-        info_topic = self.resolve_topic_name(values["camera_info_topic"]) if values["camera_info_topic"] else ""
+        info_topic = values["camera_info_topic"]
         self.core = EncoderCore(self.camera_id, backend, self.stats, warn,
                                 needs_ground_truth=values["backend"] in GROUND_TRUTH_BACKENDS,
                                 queue=values["ground_truth_queue"], use_camera_info=bool(info_topic),
                                 camera_info_wait_ns=int(values["camera_info_wait"] * 1e9),
-                                say=self.get_logger().info, camera_info_source=info_topic)
+                                say=self.get_logger().info,
+                                camera_info_source=self.resolve_topic_name(info_topic) if info_topic else "")
         out_qos = qos(values, "qos")
         self._pub = self.create_publisher(ViewEstimateMsg, "view_estimate", out_qos)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_subscription(image_type, image_topic, self._on_image, qos(values, "image_qos"))
+        image_qos = qos(values, "image_qos")
+        if values["image_transport"] == "compressed":  # image_transport's name of the compressed stream
+            images = self.create_subscription(CompressedImage, "image/compressed", self._on_image, image_qos)
+        else:
+            images = self.create_subscription(Image, "image", self._on_image, image_qos)
         if info_topic:
-            self.create_subscription(CameraInfo, info_topic, self._on_camera_info, qos(values, "image_qos"))
+            self.create_subscription(CameraInfo, info_topic, self._on_camera_info, image_qos)
         if self.core.needs_ground_truth:
             self.create_subscription(BodyGroundTruthMsg, "ground_truth", self._on_ground_truth, out_qos)
         if self._boxes is not None:
             self.create_subscription(PolygonStamped, "person_box", self._on_box, QoSProfile(depth=10))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+        if info_topic:
+            self.create_timer(CAMERA_INFO_TICK_S, lambda: self._publish(self.core.tick(self._now_ns())))
         self.get_logger().info(f"camera '{self.camera_id}': encoder '{values['backend']}' on {values['device']}, "
-                               f"images on {image_topic} ({image_type.__name__}), camera info on "
-                               f"{info_topic or '(none: assumed field of view)'}")
+                               f"images on {images.topic_name} ({images.msg_type.__name__}), camera info on "
+                               f"{self.resolve_topic_name(info_topic) if info_topic else '(none: assumed field of view)'}")
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -46,7 +46,7 @@ def main() -> None:
     pixels = np.full((48, 64, 3), 128, np.uint8)
     bad = convert.image_cdr(START_NS, "cam0_optical_frame", pixels)
     bad_msg = deserialize_message(bad, Image)
-    bad_msg.encoding = "yuv422"
+    bad_msg.encoding = "32FC1"  # a depth image: not readable as a camera image
     pub_image.publish(bad_msg)
     nan_truth = convert.to_rclpy(truth(START_NS), BodyGroundTruthMsg)
     nan_truth.world_params.body_pose[0] = float("nan")
