@@ -1,7 +1,8 @@
-"""`muc-ros bag info | play | record`: the bag tools, with ros2 bag's flag names.
+"""`muc-ros bag info | play | record | from-videos`: the bag tools, with ros2 bag's flag names.
 
 info reads any rosbag2 bag (MCAP or sqlite3, directory or single file) without ROS; play and
-record talk to the ROS graph (muc_ros.ros.bag_play / bag_record, the only parts that need rclpy).
+record talk to the ROS graph (muc_ros.ros.bag_play / bag_record, the only parts that need rclpy);
+from-videos writes a camera bag from video files (muc_ros.bag.videos).
 Where ours had other names first they stay as aliases (--start for --start-offset, --duration for
 --playback-duration). Everything after --ros-args goes to the player's or recorder's node.
 """
@@ -83,6 +84,40 @@ def run_record(args: argparse.Namespace) -> int:
     except (BagError, ValueError) as exc:
         print(f"muc-ros bag record: {exc}", file=sys.stderr)
         return 1
+
+
+def run_from_videos(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from muc_ros.bag.videos import check_names, default_names, from_videos
+    from muc_ros.geometry.calibration import CalibrationError, match_calibrations, read_calibration
+
+    try:
+        names = check_names(args.names or default_names(len(args.videos)), len(args.videos))
+    except ValueError as exc:
+        print(f"muc-ros bag from-videos: {exc}", file=sys.stderr)
+        return 2
+    try:
+        calibrations = {}
+        if args.calibration:
+            cameras = [c for path in args.calibration for c in read_calibration(path)]
+            calibrations = match_calibrations(cameras, names, source=", ".join(args.calibration))
+        with tqdm(unit="frame", desc="from-videos", disable=args.quiet) as bar:
+            def progress(n: int, total) -> None:
+                bar.total = total
+                bar.update(n)
+
+            summary = from_videos(args.out, args.videos, names, fps=args.fps, start_s=args.start,
+                                  max_frames=args.max_frames, calibrations=calibrations,
+                                  image_format=args.image_format, scale=args.scale, overwrite=args.force,
+                                  progress=progress)
+    except (BagError, CalibrationError, ValueError) as exc:
+        print(f"muc-ros bag from-videos: {exc}", file=sys.stderr)
+        return 1
+    sizes = ", ".join(f"{n} {w}x{h}" for n, (w, h) in summary.sizes.items())
+    print(f"wrote {summary.path}: {summary.frames} frames per camera at {summary.fps:g} fps ({sizes}); "
+          f"camera_info for {', '.join(summary.calibrated) or 'no camera (no --calibration)'}")
+    return 0
 
 
 def _number(minimum: float, strict: bool, kind=float):
@@ -201,3 +236,32 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     rec.add_argument("--force", action="store_true", help="replace the output if it exists")
     rec.add_argument("--quiet", action="store_true", help="no progress messages")
     rec.set_defaults(func=run_record, ros_args=[], takes_ros_args=True)
+
+    vid = bag.add_parser(
+        "from-videos", help="turn synchronised video files (one per camera) into a rosbag2 MCAP bag",
+        description="Write one camera per video file: /<name>/image (sensor_msgs/Image rgb8) or "
+                    "/<name>/image/compressed (CompressedImage jpeg), and /<name>/camera_info when a calibration "
+                    "is given. Frame i of every file gets the same stamp (start + i / fps); the bag ends with the "
+                    "shortest file. Replay it with `muc-ros replay BAG --out fused.mcap --encoder landmarks`.",
+        epilog="example: muc-ros bag from-videos --out lab.mcap videos/cam01.mp4 videos/cam02.mp4 "
+               "--calibration Calib.qca.txt --scale 0.5 --image-format jpeg")
+    vid.add_argument("videos", nargs="+", metavar="VIDEO", help="video files, one per camera, in camera order")
+    vid.add_argument("--out", required=True, help="output: a rosbag2 directory, or a single file ending in .mcap")
+    vid.add_argument("--names", nargs="+", metavar="NAME", help="camera names, one per video (default cam0 cam1 ...)")
+    vid.add_argument("--fps", type=_positive, help="frame rate of the videos (default: the first file's container "
+                                                   "rate; give it when that is wrong)")
+    vid.add_argument("--start", type=_non_negative, default=0.0, metavar="SECONDS",
+                     help="skip this many seconds at the start of every file (default 0)")
+    vid.add_argument("--max-frames", type=_number(0, True, int), metavar="N", help="write at most N frames per camera")
+    vid.add_argument("--calibration", nargs="+", metavar="FILE",
+                     help="camera calibration: a Qualisys .qca.txt or a Pose2Sim .toml (all cameras), or OpenCV / ROS "
+                          "camera .yaml files (one per camera); matched to the cameras by name, else in order. "
+                          "Fills /<name>/camera_info (K and distortion, scaled to --scale)")
+    vid.add_argument("--image-format", choices=("raw", "jpeg"), default="raw",
+                     help="raw: sensor_msgs/Image rgb8 on /<name>/image (default); jpeg: CompressedImage on "
+                          "/<name>/image/compressed (about 10x smaller)")
+    vid.add_argument("--scale", type=_positive, default=1.0,
+                     help="resize the frames by this factor (e.g. 0.5 for half width and height; default 1)")
+    vid.add_argument("--force", action="store_true", help="replace the output if it exists")
+    vid.add_argument("--quiet", action="store_true", help="no progress bar")
+    vid.set_defaults(func=run_from_videos)
