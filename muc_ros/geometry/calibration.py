@@ -37,11 +37,9 @@ from typing import Dict, List, Optional, Sequence
 
 import cv2
 import numpy as np
-import torch
 import yaml
 
 from muc_ros.geometry.cameras import Camera
-from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 QUALISYS_SUBPIXELS = 64.0
 # Qualisys camera frame (looks along -z, y up) -> REP 103 optical frame (z forward, y down)
@@ -330,7 +328,7 @@ def _pose_from_world_to_camera(rotation, translation, where: str) -> np.ndarray:
     """OpenCV extrinsics (x_cam = R x_world + t; R as Rodrigues (3,) or (3, 3)) -> world_T_camera."""
     rot = _array(rotation if rotation is not None else [0.0, 0.0, 0.0], None, "rotation", where)
     if rot.size == 3:
-        rot = axis_angle_to_matrix(torch.from_numpy(rot)).numpy()
+        rot = cv2.Rodrigues(rot.reshape(3, 1))[0]
     elif rot.size == 9:
         rot = _orthonormal(rot.reshape(3, 3), where)
     else:
