@@ -107,11 +107,13 @@ def from_videos(out: Path | str, videos: Sequence[Path | str], names: Optional[S
                 fps: Optional[float] = None, start_s: float = 0.0, max_frames: Optional[int] = None,
                 calibrations: Optional[Dict[str, CameraCalibration]] = None, image_format: str = "raw",
                 scale: float = 1.0, jpeg_quality: int = 90, overwrite: bool = False,
-                progress: Optional[Callable[[int, Optional[int]], None]] = None) -> VideoBagSummary:
+                progress: Optional[Callable[[int, Optional[int]], None]] = None,
+                encoding: str = "rgb8") -> VideoBagSummary:
     """Write the bag (see the module docstring). calibrations: camera name -> calibration (of any image
     size with the video's aspect; K is scaled to the written size). progress(n, total) after each
-    frame (total None when the containers do not say). Raises VideoError for unreadable videos,
-    ValueError for bad arguments."""
+    frame (total None when the containers do not say). encoding: of the raw images (one of
+    muc_ros.bag.images.WRITE_ENCODINGS, e.g. yuv422_yuy2 as a USB camera sends it). Raises
+    VideoError for unreadable videos, ValueError for bad arguments."""
     videos = [Path(v) for v in videos]
     if not videos:
         raise ValueError("from-videos: give at least one video file")
@@ -136,7 +138,7 @@ def from_videos(out: Path | str, videos: Sequence[Path | str], names: Optional[S
                     raise VideoError(f"{source.path}: shorter than --start {start_s} s")
         stamp0 = int(os.stat(sources[0].path).st_mtime) * C.NS_PER_S + int(round(start_s * C.NS_PER_S))
         return _write(Path(out), sources, rate, stamp0, max_frames, calibrations, image_format, scale, jpeg_quality,
-                      overwrite, progress)
+                      overwrite, progress, encoding)
     finally:
         for source in sources:
             source.capture.release()
@@ -144,7 +146,7 @@ def from_videos(out: Path | str, videos: Sequence[Path | str], names: Optional[S
 
 def _write(out: Path, sources: List[VideoSource], rate: float, stamp0: int, max_frames: Optional[int],
            calibrations: Dict[str, CameraCalibration], image_format: str, scale: float, jpeg_quality: int,
-           overwrite: bool, progress) -> VideoBagSummary:
+           overwrite: bool, progress, encoding: str) -> VideoBagSummary:
     sizes = {s.name: output_size(s.width, s.height, scale) for s in sources}
     infos: Dict[str, CameraCalibration] = {}
     for s in sources:
@@ -174,7 +176,7 @@ def _write(out: Path, sources: List[VideoSource], rate: float, stamp0: int, max_
                     c = infos[s.name]
                     writer.write_msg(f"/{s.name}/camera_info", stamp, C.camera_info_to_msg(
                         stamp, frame_id, c.width, c.height, c.K, c.distortion, c.distortion_model))
-                msg = image_to_msg(stamp, frame_id, rgb) if image_format == "raw" else \
+                msg = image_to_msg(stamp, frame_id, rgb, encoding) if image_format == "raw" else \
                     compressed_to_msg(stamp, frame_id, rgb, "jpeg", jpeg_quality)
                 writer.write_msg(f"/{s.name}/{image_topic}", stamp, msg)
             frames += 1

@@ -202,6 +202,8 @@ class EncoderCore:
             self.warn(f"encoder_error:{type(exc).__name__}", f"camera '{self.camera_id}': encoder failed: {exc!r}")
             return []
         self.stats.latency((time.perf_counter() - t0) * 1e3)
+        for key, value in self.backend.notes(self.camera_id).items():
+            self.stats.note(key, value)
         if view is None:
             self.stats.count("frames_without_person")
             return []

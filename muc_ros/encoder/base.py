@@ -36,6 +36,10 @@ class EncoderBackend(abc.ABC):
     def estimate(self, frames: Sequence[ImageFrame]) -> List[Optional[ViewEstimate]]:
         """One estimate (or None when no person is found) per frame, in the same order."""
 
+    def notes(self, camera_id: str) -> Dict[str, str]:
+        """States worth showing in a camera's diagnostics (e.g. persons in view). Default: none."""
+        return {}
+
     def close(self) -> None:
         """Release models and devices. Default: nothing to release."""
 

@@ -87,6 +87,19 @@ def in_image(image_xy: np.ndarray, width: int, height: int) -> np.ndarray:
     return inside.astype(np.float32)
 
 
+def in_full_image(landmarks: PoseLandmarks, offset: np.ndarray, width: int, height: int) -> PoseLandmarks:
+    """Landmarks found in a crop whose top-left corner is at `offset` (x, y) pixels, in the pixels of
+    the whole `width` x `height` image (depths and world coordinates do not change)."""
+    shift = np.asarray(offset, np.float32).reshape(2)
+    shift3 = np.array([shift[0], shift[1], 0.0], np.float32)
+    image_xy = landmarks.image_xy + shift
+    parts = {name: None if getattr(landmarks, name) is None else getattr(landmarks, name) + shift3
+             for name in OPTIONAL_FIELDS}
+    return PoseLandmarks(image_xy=image_xy, image_z=landmarks.image_z, world=landmarks.world,
+                         visibility=landmarks.visibility, presence=in_image(image_xy, width, height),
+                         width=int(width), height=int(height), **parts)
+
+
 class LandmarkDetector(Protocol):
     """Finds one person's landmarks in an RGB image, or None."""
 
@@ -95,6 +108,9 @@ class LandmarkDetector(Protocol):
 
     def close(self) -> None:
         """Release the models."""
+
+    def reset(self, camera_id: str) -> None:
+        """Forget what was tracked in this camera (the next image is searched afresh)."""
 
 
 def _points(landmarks, width: int, height: int) -> np.ndarray:
@@ -175,6 +191,10 @@ class MediaPipeDetector:
             height=height,
             **extra,
         )
+
+    def reset(self, camera_id: str) -> None:
+        if camera_id in self._solutions:
+            self._solutions[camera_id].reset()
 
     def close(self) -> None:
         for solution in self._solutions.values():
