@@ -10,8 +10,8 @@ found in each frame (boxes in pixels, any detector) and answers with the subject
   heights of the prediction and its height within a factor of 2, so a model that jumps to a
   bystander is caught;
 - detections (`update`) re-acquire the subject only once it has not been measured for
-  `lost_after_s`, with the same gate, which then widens with the time lost, still around the last
-  place seen: a bystander elsewhere in the image is never taken; only after `forget_after_s` (the
+  `lost_after_s`, with the same gate, which then widens with the time lost (to 1.5 x), still
+  around the last place seen: a bystander elsewhere in the image is never taken; only after `forget_after_s` (the
   subject left the view) is the subject chosen anew;
 - `persons_in_view` says how many candidates the last detection had (several = bystanders).
 Where persons overlap in the image, position alone cannot tell them apart (a landmark model can
@@ -83,8 +83,9 @@ class SubjectTracker:
         return self.box + np.concatenate([shift, shift])
 
     def _gate(self, stamp_ns: int) -> float:
+        """`gate`, widened by half of it per second lost beyond lost_after_s, at most 1.5 x."""
         lost_s = (stamp_ns - self.seen_stamp_ns) / 1e9
-        return self.gate * (1.0 + max(0.0, lost_s - self.lost_after_s))
+        return self.gate * min(1.0 + 0.5 * max(0.0, lost_s - self.lost_after_s), 1.5)
 
     def matches(self, box: np.ndarray, stamp_ns: int) -> bool:
         """Whether `box` can be the subject at `stamp_ns` (centre within the gate, height within 2x)."""
