@@ -7,12 +7,18 @@ finds its hands and face there).
 Baselines measured in the same run: the body fit against 100 Adam steps on the same cost (the
 "few optimiser steps" alternative), Holistic against the pose-only solution, and the whole image
 against MediaPipe alone.
+
+Real footage (../shared/real, cam01, when it is there): the whole backend (person detector every
+10th frame, subject tracked, landmarks on its region, fits, message) per image at 540 x 960 and
+1080 x 1920, in CPU time of this process (all of MediaPipe's threads), beside the rendered-image
+figure, with the share of the landmark model, the person detector and the fits.
 """
 
 from __future__ import annotations
 
 import time
-from typing import List
+from pathlib import Path
+from typing import List, Optional
 
 import numpy as np
 import torch
@@ -40,6 +46,71 @@ def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
         loss.backward()
         opt.step()
     return loss.detach()
+
+
+def real_video(name: str = "cam01.mp4") -> Optional[Path]:
+    """../shared/real/pose2sim_multiperson/videos/<name> from the nearest folder above the package."""
+    for folder in Path(__file__).resolve().parents:
+        candidate = folder / "shared" / "real" / "pose2sim_multiperson" / "videos" / name
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _real_rows(path: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
+    """CPU time per image of the whole landmarks backend on real frames, and where it goes."""
+    import cv2
+
+    from muc_ros.encoder.landmarks.backend import LandmarkEncoder
+    from muc_ros.geometry.types import ImageFrame
+
+    capture = cv2.VideoCapture(str(path))
+    full = []
+    for _ in range(frames):
+        ok, bgr = capture.read()
+        if not ok:
+            break
+        full.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    capture.release()
+    rows = []
+    for width, height in ((544, 960), (1088, 1920)):
+        images = [f if f.shape[1] == width else cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA)
+                  for f in full]
+        encoder = LandmarkEncoder()
+        spent = {"landmarks": 0.0, "people": 0.0}
+        for part, owner, method in (("landmarks", encoder.detector, "detect"), ("people", encoder.people, "detect")):
+            def timed(*args, _call=getattr(owner, method), _part=part):
+                t0 = time.process_time()
+                try:
+                    return _call(*args)
+                finally:
+                    spent[_part] += time.process_time() - t0
+            setattr(owner, method, timed)
+        warm = 5
+        found = 0
+        for i, image in enumerate(images):
+            if i == warm:
+                start, spent["landmarks"], spent["people"] = time.process_time(), 0.0, 0.0
+            found += encoder.estimate([ImageFrame(i * 16_666_667, "cam0", "f", image)])[0] is not None
+        n = len(images) - warm
+        total = 1e3 * (time.process_time() - start) / n
+        note = (f"real footage ../shared/real cam01, {n} frames at 60 fps after {warm} warm-up, {width}x{height}, "
+                f"video mode, subject tracked, CPU time of the process (all threads), machine shared; "
+                f"person found in {found} of {len(images)}")
+        size = f"{height}x{width}"
+        landmarks_ms, people_ms = 1e3 * spent["landmarks"] / n, 1e3 * spent["people"] / n
+        rows += [
+            BenchRow(GROUP, f"real {size}: total per image, CPU", total, "ms", baseline_ms,
+                     "rendered 480x640 total", target="<= 33 ms" if width == 544 else "", note=note),
+            BenchRow(GROUP, f"real {size}: landmark model (Holistic on the subject's region)", landmarks_ms, "ms",
+                     total, "total", note=note),
+            BenchRow(GROUP, f"real {size}: person detector (every 10th frame)", people_ms, "ms", total, "total",
+                     note=note),
+            BenchRow(GROUP, f"real {size}: fits, tokens, message", total - landmarks_ms - people_ms, "ms", total,
+                     "total", note=note),
+        ]
+        encoder.close()
+    return rows
 
 
 def run(quick: bool) -> List[BenchRow]:
@@ -111,6 +182,8 @@ def run(quick: bool) -> List[BenchRow]:
         pose_only.close()
     finally:
         torch.set_num_threads(threads)
+        video = real_video()
+        real = _real_rows(video, 15 if quick else 60, t_total) if video is not None else []
     note = (f"1 torch thread, CPU, 480x640 rendered image, MediaPipe tracking mode; found: "
             f"{', '.join(found) or 'no hands or face'}")
     adam = f"Adam x{ADAM_STEPS}"
@@ -135,4 +208,4 @@ def run(quick: bool) -> List[BenchRow]:
                  target="<= 80 ms", note=note),
         BenchRow(GROUP, "4 views fitted in one batch (cold), per view", t_batch / 4, "ms",
                  t_fit_cold + t_parts_cold + t_message, "1 view alone", note=note),
-    ]
+    ] + real

@@ -41,7 +41,7 @@ class EncoderCore:
     """
 
     def __init__(self, camera_id: str, backend: EncoderBackend, stats: NodeStats, warn: Callable[[str, str], None],
-                 needs_ground_truth: bool = False, queue: int = 30, use_camera_info: bool = True,
+                 needs_ground_truth: bool = False, queue: int = 30, use_camera_info: bool = False,
                  camera_info_wait_ns: int = 1_000_000_000, say: Optional[Callable[[str], None]] = None,
                  camera_info_source: str = "camera_info"):
         if queue < 1:

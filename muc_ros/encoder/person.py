@@ -67,13 +67,14 @@ class SubjectTracker:
     max_coast_s: float = 0.2
     box: Optional[np.ndarray] = None
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    last_stamp_ns: int = 0
-    seen_stamp_ns: int = 0
+    last_stamp_ns: int = -1
+    seen_stamp_ns: int = -1
     persons_in_view: int = 0
     switches_refused: int = 0
 
     def reset(self) -> None:
         self.box, self.velocity, self.persons_in_view = None, np.zeros(2), 0
+        self.last_stamp_ns = self.seen_stamp_ns = -1
 
     def predicted(self, stamp_ns: int) -> Optional[np.ndarray]:
         """The subject's box moved on to `stamp_ns` with its velocity (pixels per second)."""

@@ -30,6 +30,7 @@ from muc_ros.geometry.types import ImageFrame, InvalidInput, ViewEstimate
 DETECT_EVERY = 10
 SEEN = 0.5  # a landmark counts for the subject's box from this visibility
 REGION_MARGIN = 1.3  # the landmark model sees the subject's box grown by this much
+WHOLE_IMAGE = 0.7  # a region this share of the image or more: the whole image is used
 TORSO_CORE = np.array([0.5, 0.7])  # the middle of the shoulders-hips box (clothes, not background)
 
 
@@ -73,6 +74,7 @@ class LandmarkEncoder(EncoderBackend):
 
             people = PersonDetector()
         self.people = people if track_subject else None
+        self.static_image_mode = static_image_mode
         self.detect_every = max(1, int(detect_every))
         self.boxes = None if boxes in (None, "full_frame") else make_box_source(boxes)
         self._trackers: Dict[str, SubjectTracker] = {}
@@ -127,6 +129,9 @@ class LandmarkEncoder(EncoderBackend):
         given = self.boxes.box_for(frame) if self.boxes is not None else None
         if given is not None:
             return tracker.force(stamp, given)
+        if self.static_image_mode or stamp <= tracker.last_stamp_ns:  # each image alone, or a new sequence
+            tracker.reset()
+            self._appearance.pop(camera, None)
         count = self._frames.get(camera, 0)
         self._frames[camera] = count + 1
         if self.people is not None and (tracker.box is None or count % self.detect_every == 0):
@@ -168,6 +173,8 @@ class LandmarkEncoder(EncoderBackend):
         x0, y0, x1, y1 = region_around(box, width, height, REGION_MARGIN)
         if x1 - x0 < 16 or y1 - y0 < 16:
             return None
+        if (x1 - x0) * (y1 - y0) >= WHOLE_IMAGE * width * height and not others:
+            return self.detector.detect(frame.camera_id, pixels)  # the subject fills the view
         crop = np.array(pixels[y0:y1, x0:x1]) if others else np.ascontiguousarray(pixels[y0:y1, x0:x1])
         if others:
             keep = crop[int(box[1]) - y0:int(box[3]) - y0, int(box[0]) - x0:int(box[2]) - x0].copy()
