@@ -46,9 +46,20 @@ def test_tracks_the_subject_and_never_takes_a_bystander() -> None:
 def test_a_lost_subject_is_forgotten_and_chosen_anew() -> None:
     tracker = SubjectTracker(forget_after_s=1.0)
     tracker.update(0, [_box(272, 480)], W, H)
+    assert tracker.observe(FRAME, _box(272, 480))  # confirmed by its landmarks
     other = _box(100, 300)
     assert box_iou(tracker.update(500 * MS, [other], W, H), other) < 0.5
     np.testing.assert_allclose(tracker.update(1600 * MS, [other], W, H), other)  # 1.6 s unseen: left the view
+
+
+def test_a_choice_no_measurement_confirmed_is_made_again() -> None:
+    """A detection that merged two people (no landmarks of a person fit it) does not hold the track."""
+    tracker = SubjectTracker()
+    tracker.update(0, [_box(272, 480, 440, 300)], W, H)
+    assert not tracker.observe(FRAME, _box(80, 560))  # the landmarks found there are someone else's
+    subject = _box(330, 470)
+    np.testing.assert_allclose(tracker.update(2 * FRAME, [subject, _box(80, 560, 380)], W, H), subject)
+    assert tracker.observe(3 * FRAME, subject) and tracker.confirmed
 
 
 def test_a_given_box_replaces_the_track() -> None:

@@ -3,7 +3,8 @@
 Real scenes hold bystanders. Per camera, a SubjectTracker takes the person candidates a detector
 found in each frame (boxes in pixels, any detector) and answers with the subject's box:
 - the first subject is the largest, most central candidate: score = sqrt(box area) x
-  (1 - centre_weight x distance of the box centre from the image centre / half the image diagonal);
+  (1 - centre_weight x distance of the box centre from the image centre / half the image diagonal),
+  chosen again at each detection until a measurement of it is taken (`confirmed`);
 - after that the subject is followed by its measurements (`observe`: the box of the landmarks found
   around it, every frame): its box centre moves with a smoothed velocity (extrapolated at most
   `max_coast_s`), and a measurement is the subject only when its centre lies within `gate` box
@@ -71,6 +72,7 @@ class SubjectTracker:
     seen_stamp_ns: int = -1
     persons_in_view: int = 0
     switches_refused: int = 0
+    confirmed: bool = False  # a measurement was taken since the subject was chosen
 
     def reset(self) -> None:
         self.box, self.velocity, self.persons_in_view = None, np.zeros(2), 0
@@ -104,9 +106,9 @@ class SubjectTracker:
         self.persons_in_view = len(candidates)
         if self.box is not None and (stamp_ns - self.seen_stamp_ns) / 1e9 > self.forget_after_s:
             self.reset()
-        if self.box is None:
+        if self.box is None or not self.confirmed:  # choose (again, while no measurement confirmed it)
             if not candidates:
-                return None
+                return self.predicted(stamp_ns)
             best = max(candidates, key=lambda c: selection_score(c, width, height, self.centre_weight))
             self._start(stamp_ns, best)
             return self.box.copy()
@@ -124,20 +126,22 @@ class SubjectTracker:
         box = np.asarray(box, np.float64).reshape(4)
         if self.box is None:
             self._start(stamp_ns, box)
-            return True
-        if not self.matches(box, stamp_ns):
+        elif not self.matches(box, stamp_ns):
             self.switches_refused += 1
             return False
-        self._measure(stamp_ns, box)
+        else:
+            self._measure(stamp_ns, box)
+        self.confirmed = True
         return True
 
     def force(self, stamp_ns: int, box: np.ndarray) -> np.ndarray:
         """A box from outside (person_box topic, a detector) is the subject from now on."""
         self._start(stamp_ns, np.asarray(box, np.float64).reshape(4))
+        self.confirmed = True
         return self.box.copy()
 
     def _start(self, stamp_ns: int, box: np.ndarray) -> None:
-        self.box, self.velocity = box.copy(), np.zeros(2)
+        self.box, self.velocity, self.confirmed = box.copy(), np.zeros(2), False
         self.last_stamp_ns = self.seen_stamp_ns = stamp_ns
 
     def _measure(self, stamp_ns: int, box: np.ndarray) -> None:

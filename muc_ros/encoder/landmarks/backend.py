@@ -134,7 +134,7 @@ class LandmarkEncoder(EncoderBackend):
             self._appearance.pop(camera, None)
         count = self._frames.get(camera, 0)
         self._frames[camera] = count + 1
-        if self.people is not None and (tracker.box is None or count % self.detect_every == 0):
+        if self.people is not None and (not tracker.confirmed or count % self.detect_every == 0):
             candidates = self.people.detect(frame.pixels)
             subject = tracker.update(stamp, candidates, width, height)
             self._others[camera] = [c for c in candidates if subject is None or not tracker.matches(c, stamp)]
@@ -145,27 +145,33 @@ class LandmarkEncoder(EncoderBackend):
         camera, stamp = frame.camera_id, frame.stamp_ns
         box = self._subject_box(frame)
         tracker = self._trackers[camera]
-        for others in (None, self._others.get(camera, [])):
-            landmarks = self._detect_in(frame, box, others)
+        appearance = self._appearance.setdefault(camera, Appearance())
+        others: List[np.ndarray] = []
+        hidden: List[np.ndarray] = []
+        for attempt in range(2):
+            landmarks = self._detect_in(frame, box, others, hidden)
             if landmarks is None:
                 return None
             seen = box_from_landmarks(landmarks)
             torso = torso_box(landmarks)
             colours = None if torso is None else colour_histogram(frame.pixels, torso)
-            appearance = self._appearance.setdefault(camera, Appearance())
-            self.last_distance = appearance.distance(colours) if colours is not None else -1.0
             if seen is None or (appearance.accepts(colours) and tracker.observe(stamp, seen)):
                 appearance.learn(colours)
                 return landmarks
-            # the landmark model followed someone else: search the region again, the others greyed out
+            # the landmark model followed someone else: search the region again with the other persons
+            # greyed out, and the torso of the one it followed
             self.detector.reset(camera)
+            others = self._others.get(camera, [])
+            if torso is not None:
+                centre, half = 0.5 * (torso[:2] + torso[2:]), 0.5 * (torso[2:] - torso[:2]) / TORSO_CORE
+                hidden = [np.concatenate([centre - half, centre + half])]
         self.refused[camera] = self.refused.get(camera, 0) + 1
         return None
 
-    def _detect_in(self, frame: ImageFrame, box: Optional[np.ndarray],
-                   others: Optional[Sequence[np.ndarray]] = None) -> Optional[PoseLandmarks]:
+    def _detect_in(self, frame: ImageFrame, box: Optional[np.ndarray], others: Sequence[np.ndarray] = (),
+                   hidden: Sequence[np.ndarray] = ()) -> Optional[PoseLandmarks]:
         """Landmarks in the region around `box` (the whole image when None), with the parts of the
-        `others` boxes outside the subject's box greyed out."""
+        `others` boxes outside the subject's box, and the `hidden` boxes, greyed out."""
         pixels = frame.pixels
         if box is None:
             return self.detector.detect(frame.camera_id, pixels)
@@ -173,15 +179,16 @@ class LandmarkEncoder(EncoderBackend):
         x0, y0, x1, y1 = region_around(box, width, height, REGION_MARGIN)
         if x1 - x0 < 16 or y1 - y0 < 16:
             return None
-        if (x1 - x0) * (y1 - y0) >= WHOLE_IMAGE * width * height and not others:
+        if (x1 - x0) * (y1 - y0) >= WHOLE_IMAGE * width * height and not others and not hidden:
             return self.detector.detect(frame.camera_id, pixels)  # the subject fills the view
-        crop = np.array(pixels[y0:y1, x0:x1]) if others else np.ascontiguousarray(pixels[y0:y1, x0:x1])
+        crop = np.array(pixels[y0:y1, x0:x1]) if others or hidden else np.ascontiguousarray(pixels[y0:y1, x0:x1])
         if others:
-            keep = crop[int(box[1]) - y0:int(box[3]) - y0, int(box[0]) - x0:int(box[2]) - x0].copy()
-            for other in others:
-                ox0, oy0, ox1, oy1 = (int(v) for v in np.round(other))
-                crop[max(oy0 - y0, 0):max(oy1 - y0, 0), max(ox0 - x0, 0):max(ox1 - x0, 0)] = 128
-            crop[max(int(box[1]) - y0, 0):, max(int(box[0]) - x0, 0):][:keep.shape[0], :keep.shape[1]] = keep
+            inside = (slice(max(int(box[1]) - y0, 0), max(int(box[3]) - y0, 0)),
+                      slice(max(int(box[0]) - x0, 0), max(int(box[2]) - x0, 0)))
+            keep = crop[inside].copy()
+            _grey(crop, others, x0, y0)
+            crop[inside] = keep
+        _grey(crop, hidden, x0, y0)
         found = self.detector.detect(frame.camera_id, crop)
         return None if found is None else in_full_image(found, np.array([x0, y0]), width, height)
 
@@ -212,3 +219,10 @@ def torso_box(landmarks: PoseLandmarks) -> Optional[np.ndarray]:
     lo, hi = points.min(0), points.max(0)
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * TORSO_CORE
     return np.concatenate([centre - half, centre + half])
+
+
+def _grey(crop: np.ndarray, boxes: Sequence[np.ndarray], x0: int, y0: int) -> None:
+    """Paint the image boxes (xyxy pixels of the whole image) grey in a crop whose corner is (x0, y0)."""
+    for b in boxes:
+        bx0, by0, bx1, by1 = (int(v) for v in np.round(b))
+        crop[max(by0 - y0, 0):max(by1 - y0, 0), max(bx0 - x0, 0):max(bx1 - x0, 0)] = 128
