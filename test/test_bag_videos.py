@@ -86,6 +86,8 @@ def test_bad_inputs(tmp_path: Path) -> None:
     portrait = CameraCalibration("cam0", H, W, K, np.zeros(5))
     with pytest.raises(ValueError, match="another aspect ratio"):
         from_videos(tmp_path / "o.mcap", [a], calibrations={"cam0": portrait})
+    with pytest.raises(ValueError, match="is one of the input videos"):
+        from_videos(a, [a], overwrite=True)
     with pytest.raises(VideoError, match="shorter than --start"):
         from_videos(tmp_path / "o.mcap", [a], start_s=5.0)
     assert output_size(1088, 1920, 0.5) == (544, 960) and output_size(1087, 1919, 1.0) == (1088, 1920)

@@ -118,6 +118,8 @@ def from_videos(out: Path | str, videos: Sequence[Path | str], names: Optional[S
     if not videos:
         raise ValueError("from-videos: give at least one video file")
     names = check_names(names or default_names(len(videos)), len(videos))
+    if any(Path(out).resolve() == v.resolve() for v in videos):
+        raise ValueError(f"--out {out} is one of the input videos: it would be replaced")
     if image_format not in IMAGE_FORMATS:
         raise ValueError(f"--image-format: got '{image_format}', expected one of {', '.join(IMAGE_FORMATS)}")
     if not (scale > 0 and math.isfinite(scale)) or start_s < 0 or (fps is not None and not fps > 0) \
