@@ -18,23 +18,23 @@ SEED = 3
 
 
 @pytest.fixture(scope="module")
-def body_model():
-    from muc_ros.body import load_body_model
-
-    return load_body_model()
-
-
-@pytest.fixture(scope="module")
-def pipeline(body_model):
+def sim_parts():
+    """(average-mode pipeline, its body model: the embedded default)."""
     from muc_ros.fusion.pipeline import FusionPipeline
 
-    return FusionPipeline.create(mode="average", body_model=body_model)
+    pipeline = FusionPipeline.create(mode="average")
+    return pipeline, pipeline.body_model
 
 
 @pytest.fixture(scope="module")
-def sim_bag(tmp_path_factory, body_model):
+def pipeline(sim_parts):
+    return sim_parts[0]
+
+
+@pytest.fixture(scope="module")
+def sim_bag(tmp_path_factory, sim_parts):
     path = tmp_path_factory.mktemp("cams") / "full.mcap"
-    write_sim_bag(path, num_cameras=2, seconds=0.3, fps=10, seed=SEED, image_size=(80, 60), body_model=body_model)
+    write_sim_bag(path, num_cameras=2, seconds=0.3, fps=10, seed=SEED, image_size=(80, 60), body_model=sim_parts[1])
     return path
 
 
