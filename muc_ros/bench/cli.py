@@ -29,6 +29,7 @@ AREAS = {
     "latency": "muc_ros.bench.latency",
     "replay": "muc_ros.bench.replay",
     "landmarks": "muc_ros.bench.landmarks",
+    "subject": "muc_ros.bench.subject",
     # last: its 2-thread SMPLer-X passes leave the process slower for the 1-thread areas after it
     "encoders": "muc_ros.bench.encoders",
 }
