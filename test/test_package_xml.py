@@ -25,6 +25,7 @@ ROSDEP_KEYS = {
     "mcap": "mcap-ros2-support",      # no key for mcap itself: mcap-ros2-support's pip rule installs it
     "zstandard": "mcap-ros2-support",  # a dependency of mcap
     "mediapipe": "python3-mediapipe-pip",
+    "google": None,                    # protobuf, mediapipe's own dependency (its person detector's graph config)
     "setuptools": None,                # the ament_python build itself
     "smplx": None,                     # benchmarks only (research licence, test oracle), never a dependency
 }

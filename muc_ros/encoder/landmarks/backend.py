@@ -144,6 +144,8 @@ class LandmarkEncoder(EncoderBackend):
     def _subject_landmarks(self, frame: ImageFrame) -> Optional[PoseLandmarks]:
         camera, stamp = frame.camera_id, frame.stamp_ns
         box = self._subject_box(frame)
+        if self.static_image_mode:  # each image alone: the person chosen, nothing to keep it against
+            return self._detect_in(frame, box)
         tracker = self._trackers[camera]
         appearance = self._appearance.setdefault(camera, Appearance())
         others: List[np.ndarray] = []
