@@ -138,7 +138,7 @@ def test_replay_from_images_reproduces_the_simulated_estimates(tmp_path, image_b
     assert forced.inputs == "images"
     assert_close(_views(tmp_path / "forced.mcap", "/cam1/view_estimate"), _views(full, "/cam1/view_estimate"))
     _copy(full, tmp_path / "views_only.mcap", keep=lambda topic: topic.endswith("view_estimate"))
-    with pytest.raises(BagError, match="no camera topics: expected sensor_msgs/msg/Image messages"):
+    with pytest.raises(BagError, match="no camera topics: expected sensor_msgs/msg/Image or sensor_msgs/msg/CompressedImage messages"):
         replay_bag(tmp_path / "views_only.mcap", tmp_path / "x.mcap", pipeline=pipeline, inputs="images")
 
 

@@ -184,6 +184,14 @@ ENCODER_PARAMS: Tuple[ParamSpec, ...] = (
               choices=("full_frame", "topic")),
     ParamSpec("body_model_path", "", "SMPL-X model file (.npz) for backends that pose a body ('' = the "
               "embedded default)"),
+    ParamSpec("image_transport", "raw", "how images arrive, as image_transport names it: 'raw' subscribes "
+              "`image` (sensor_msgs/Image, any sensor_msgs/image_encodings colour or mono format), 'compressed' "
+              "subscribes `image/compressed` (sensor_msgs/CompressedImage, jpeg or png)",
+              choices=("raw", "compressed")),
+    ParamSpec("camera_info_topic", "camera_info", "sensor_msgs/CameraInfo topic of this camera (K, D, binning, "
+              "ROI), paired with each image by the nearest stamp ('' = none: assume the backend's field of view)"),
+    ParamSpec("camera_info_wait", 1.0, "seconds of images that wait for the first CameraInfo before the "
+              "encoder goes on with its assumed field of view", low=0, high=MAX_SECONDS, unit="seconds"),
     ParamSpec("ground_truth_queue", 30, "simulated backend: images or ground-truth messages kept while "
               "waiting for their partner with the same stamp", low=1, high=MAX_COUNT),
     *qos_specs("image_qos", "the image subscription (sensor data: best effort)", "best_effort"),
