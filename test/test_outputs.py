@@ -130,7 +130,8 @@ def test_replay_into_a_directory_it_cannot_write_says_so(tmp_path, bags, capsys,
     single, _ = bags
     (tmp_path / "ro").mkdir()
     monkeypatch.setattr(os, "access", lambda path, mode: Path(path) != tmp_path / "ro")
-    assert main(["replay", str(single), "--out", str(tmp_path / "ro" / "x.mcap"), "--quiet"]) == 1
+    assert main(["replay", str(single), "--out", str(tmp_path / "ro" / "x.mcap"), "-p", "fusion_mode:=average",
+                 "--quiet"]) == 1
     assert f"cannot write into {tmp_path / 'ro'}: permission denied" in capsys.readouterr().err
     monkeypatch.undo()
 
@@ -138,7 +139,8 @@ def test_replay_into_a_directory_it_cannot_write_says_so(tmp_path, bags, capsys,
         raise OSError(30, "Read-only file system", str(self))
 
     monkeypatch.setattr(Path, "mkdir", read_only)
-    assert main(["replay", str(single), "--out", str(tmp_path / "ro" / "x.mcap"), "--quiet"]) == 1
+    assert main(["replay", str(single), "--out", str(tmp_path / "ro" / "x.mcap"), "-p", "fusion_mode:=average",
+                 "--quiet"]) == 1
     err = capsys.readouterr().err
     assert "cannot write into" in err and "Read-only file system" in err and "Traceback" not in err
     assert os.listdir(tmp_path / "ro") == []

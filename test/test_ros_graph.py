@@ -159,7 +159,8 @@ def test_encoder_node_pairs_images_with_ground_truth_and_survives_bad_input(tmp_
     assert [v["stamp_ns"] for v in views] == [start + k * 100_000_000 for k in range(1, frames + 1)]
     assert all(v["frame_id"] == "cam0_optical_frame" and v["camera_id"] == "cam0" for v in views)
     log = g.output("encoder")
-    assert "yuv422" in log and "NaN" in log  # the bad messages were reported, and the node kept going
+    assert "32FC1" in log and "NaN" in log  # the bad messages were reported, and the node kept going
+    assert "no CameraInfo on '/cam0/camera_info'" in log  # said once, then the assumed field of view
     assert "do not decode as a sensor_msgs/msg/Image" in log and "sequence size exceeds" not in log
 
 

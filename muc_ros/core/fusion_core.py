@@ -6,6 +6,7 @@ everything else lives here so it is tested without DDS, with a fake pipeline if 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import time
@@ -20,6 +21,7 @@ import numpy as np
 from muc_ros.core.diagnostics import NodeStats, StatusReport
 from muc_ros.core.shedding import SheddingWorker
 from muc_ros.core.view_gate import CameraIdBinding, StampGuard
+from muc_ros.fusion.pipeline import NETWORK_MODES
 from muc_ros.fusion.smoothing import OneEuroConfig, SmplxSmoother
 from muc_ros.geometry.types import NS_PER_S, BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.sync import ApproximateTimeSynchronizer, SyncedSet
@@ -176,11 +178,53 @@ class FusionCore:
         self._bindings = {t: CameraIdBinding() for t, cid in self._camera_of_topic.items() if not cid}
         self._guard = StampGuard(settings.max_stamp_jump_ns)
         self._last_jump: Optional[Tuple[str, int]] = None  # (what, the stamp it jumped to)
+        self._pending: Optional[Tuple[FusionSettings, Optional[str]]] = None  # a live change not applied yet
         stats.expect(settings.view_topics)
         self.sync = ApproximateTimeSynchronizer(
             settings.view_topics, slop_ns=settings.slop_ns, queue_size=settings.queue_size,
             min_views=settings.min_views, max_wait_ns=settings.max_wait_ns, callback=self._fuse_set,
             inter_message_lower_bound_ns=settings.min_period_ns, on_error=self._on_sync_error)
+
+    # --- live parameters --------------------------------------------------------------------------
+
+    #: the settings a live change may touch (the node's live parameters); the others need a restart
+    LIVE_FIELDS = ("slop_ns", "queue_size", "min_views", "max_wait_ns", "min_period_ns", "mesh_period_ns",
+                   "marker_period_ns", "marker_face_stride", "smoothing")
+
+    def reconfigure(self, settings: FusionSettings, fusion_mode: Optional[str] = None) -> None:
+        """Take new live settings (and fusion mode): checked now (ValueError saying why they cannot
+        be used), applied at the next on_view / tick, between two sets, never inside one."""
+        fixed = [f.name for f in dataclasses.fields(FusionSettings)
+                 if f.name not in self.LIVE_FIELDS and getattr(settings, f.name) != getattr(self.settings, f.name)]
+        if fixed:
+            raise ValueError(f"{', '.join(fixed)}: fixed while the node runs (restart it to change them)")
+        if settings.smoothing is not None and self.pose_body is None:
+            raise ValueError("smoothing needs pose_body to re-pose the mesh from the smoothed parameters")
+        if fusion_mode in NETWORK_MODES and getattr(self.pipeline, "model", True) is None:
+            raise ValueError(f"fusion_mode '{fusion_mode}': the node started in a mode without the fusion network "
+                             f"and has none loaded; restart it with fusion_mode {fusion_mode}")
+        if self.batch_size > 1:
+            raise ValueError("live changes are for the node (batch_size 1)")
+        self._pending = (settings, fusion_mode)
+
+    def _apply_pending(self) -> None:
+        if self._pending is None:
+            return
+        (new, fusion_mode), old = self._pending, self.settings
+        self._pending = None
+        with self._live.lock if self._live is not None else contextlib.nullcontext():  # not inside a live set
+            self.settings = new
+            if fusion_mode is not None and hasattr(self.pipeline, "mode"):
+                self.pipeline.mode = fusion_mode
+            if new.smoothing != old.smoothing:
+                self._smoother = SmplxSmoother(new.smoothing) if new.smoothing else None
+            self._periods = {"mesh": new.mesh_period_ns, "marker": new.marker_period_ns}
+            if new.marker_face_stride != old.marker_face_stride:
+                self._layout = (None, None)
+        sync_fields = ("slop_ns", "queue_size", "min_views", "max_wait_ns", "min_period_ns")
+        if any(getattr(new, f) != getattr(old, f) for f in sync_fields):
+            self.sync = self.sync.reconfigured(new.slop_ns, new.queue_size, new.min_views, new.max_wait_ns,
+                                               new.min_period_ns)
 
     # --- input ------------------------------------------------------------------------------------
 
@@ -214,6 +258,7 @@ class FusionCore:
         A view may be held a little (view_gate): until its topic's first views agree on a camera id,
         or, after a jump of its stamp, until the camera's next view shows whether the jump was real.
         """
+        self._apply_pending()
         self._follow_clock(now_ns)
         self.stats.received(topic, now_ns)
         expected = self._camera_of_topic.get(topic)
@@ -313,6 +358,7 @@ class FusionCore:
 
     def tick(self, now_ns: int) -> None:
         """Let time pass (a timer): partial sets for silent cameras go out here."""
+        self._apply_pending()
         self._follow_clock(now_ns)
         self.sync.tick(now_ns)
 
@@ -408,6 +454,7 @@ class FusionCore:
                               f"(more than {self._live.depth} completed sets waiting)")
 
     def _not_fused(self, done: _Completed, exc: InvalidInput) -> None:
+        self._count_masked(getattr(exc, "masked", {}))
         self.stats.drop(f"fusion_{exc.reason}")
         self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
 
@@ -416,6 +463,7 @@ class FusionCore:
 
         fuse_ms: the time since the set completed; FusedBody.latency_ms = that plus the smoothing here."""
         t0 = time.perf_counter()
+        self._count_masked(getattr(out, "masked", {}))
         stamp = done.stamp_ns
         body = dataclasses.replace(out.body, stamp_ns=stamp)
         vertices, joints = out.vertices, out.joints
@@ -439,6 +487,13 @@ class FusionCore:
         if self._due("marker", stamp):
             self.sink.markers(functools.partial(_markers_cdr, vertices, self._mesh_layout(out.faces, len(vertices)),
                                                 joints, body.frame_id, stamp, self.parents))
+
+    def _count_masked(self, masked: Dict[str, str]) -> None:
+        """Views the pipeline left out of a set (camera_id -> reason, e.g. token_shape), counted and warned
+        about by reason."""
+        for camera, reason in masked.items():
+            self.stats.drop(reason)
+            self.warn(f"masked_{reason}:{camera}", f"view from '{camera}' left out of a set: {reason}")
 
     def _due(self, output: str, stamp: int) -> bool:
         """Rate limit on the set stamps, so a bag replayed at any speed gives the same output.
@@ -494,10 +549,13 @@ def body_model_info(model: Any) -> Tuple[PoseBody, np.ndarray, np.ndarray]:
 
 def create_pipeline(values: Dict[str, Any]):
     """The FusionPipeline the fusion parameters ask for (checkpoint '' = the one shipped for the views'
-    encoder backend, body model '' = the embedded default)."""
+    encoder backend, body model '' = the embedded default). A checkpoint made for other tokens than
+    the `encoder` backend's is refused here (CheckpointError), at start, not set by set later."""
+    from muc_ros.core.backends import backend_token_shapes
     from muc_ros.fusion.pipeline import FusionPipeline
 
     return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
                                  body_model_path=values["body_model_path"] or None,
                                  mode=values["fusion_mode"], device=values["device"],
+                                 encoder_token_shapes=backend_token_shapes(values["encoder"]),
                                  encoder_name=values["encoder"])

@@ -3,6 +3,10 @@
     ros2 run muc_ros encoder_node --ros-args -r __ns:=/cam0 -r ground_truth:=/ground_truth \
         -p camera_id:=cam0 -p backend:=simulated
 
+Images arrive as sensor_msgs/Image on `image` (image_transport 'raw') or as CompressedImage on
+`image/compressed` ('compressed'); `camera_info` (parameter camera_info_topic) gives each image's
+calibration. Both go straight into EncoderCore, as in offline replay.
+
 With the simulated backend it also subscribes `ground_truth` (muc_msgs/BodyGroundTruth) and pairs
 it with the images by stamp; the rig has one such topic (`muc-ros sim` writes /ground_truth), hence
 the remap out of the camera's namespace. With box_source 'topic' it subscribes `person_box`
@@ -20,13 +24,13 @@ from muc_msgs.msg import BodyGroundTruth as BodyGroundTruthMsg
 from muc_msgs.msg import ViewEstimate as ViewEstimateMsg
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from muc_ros.core.backends import create_backend
 from muc_ros.core.diagnostics import NodeStats, ThrottledLog
 from muc_ros.core.node_help import node_help, wants_help
 from muc_ros.core.encoder_core import EncoderCore
-from muc_ros.core.params import ENCODER_PARAMS, ParameterError, validate
+from muc_ros.core.params import ENCODER_PARAMS, ParameterError
 from muc_ros.encoder.base import EncoderBackend
 from muc_ros.geometry.types import InvalidInput
 from muc_ros.ros import convert
@@ -35,6 +39,7 @@ from muc_ros.ros.spin import run_nodes
 
 GROUND_TRUTH_BACKENDS = ("simulated",)
 DIAGNOSTICS_PERIOD_S = 1.0
+CAMERA_INFO_TICK_S = 0.1  # how often images waiting for a first CameraInfo are checked against the clock
 
 
 #: encoder parameter -> (backend keyword, value meaning "the backend's default")
@@ -67,7 +72,7 @@ class EncoderNode(Node):
 
     def __init__(self, backend: Optional[EncoderBackend] = None, **node_kwargs):
         super().__init__("encoder_node", **node_kwargs)
-        values = validate(ENCODER_PARAMS, declare(self, ENCODER_PARAMS))
+        values = declare(self, ENCODER_PARAMS)
         self._boxes = None
         if values["box_source"] == "topic":
             from muc_ros.encoder.boxes import TopicBoxes
@@ -79,20 +84,37 @@ class EncoderNode(Node):
         self.camera_id = values["camera_id"]
         warn = ThrottledLog(self.get_logger().warning, period_s=5.0)
         self.stats = NodeStats(self.get_fully_qualified_name())
+        info_topic = values["camera_info_topic"]
         self.core = EncoderCore(self.camera_id, backend, self.stats, warn,
                                 needs_ground_truth=values["backend"] in GROUND_TRUTH_BACKENDS,
-                                queue=values["ground_truth_queue"])
+                                queue=values["ground_truth_queue"], use_camera_info=bool(info_topic),
+                                camera_info_wait_ns=int(values["camera_info_wait"] * 1e9),
+                                say=self.get_logger().info,
+                                camera_info_source=self.resolve_topic_name(info_topic) if info_topic else "")
         out_qos = qos(values, "qos")
         self._pub = self.create_publisher(ViewEstimateMsg, "view_estimate", out_qos)
         self._pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        image_qos = qos(values, "image_qos")
         # raw: decoded here, so bytes that are no message are counted (drops.undecodable), without rmw noise
-        self.create_subscription(Image, "image", self._on_image, qos(values, "image_qos"), raw=True)
+        if values["image_transport"] == "compressed":  # image_transport's name of the compressed stream
+            images = self.create_subscription(CompressedImage, "image/compressed",
+                                              lambda data: self._on_image(data, "sensor_msgs/msg/CompressedImage"),
+                                              image_qos, raw=True)
+        else:
+            images = self.create_subscription(Image, "image", lambda data: self._on_image(data, "sensor_msgs/msg/Image"),
+                                              image_qos, raw=True)
+        if info_topic:
+            self.create_subscription(CameraInfo, info_topic, self._on_camera_info, image_qos)
         if self.core.needs_ground_truth:
             self.create_subscription(BodyGroundTruthMsg, "ground_truth", self._on_ground_truth, out_qos, raw=True)
         if self._boxes is not None:
             self.create_subscription(PolygonStamped, "person_box", self._on_box, QoSProfile(depth=10))
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
-        self.get_logger().info(f"camera '{self.camera_id}': encoder '{values['backend']}' on {values['device']}")
+        if info_topic:
+            self.create_timer(CAMERA_INFO_TICK_S, lambda: self._publish(self.core.tick(self._now_ns())))
+        self.get_logger().info(f"camera '{self.camera_id}': encoder '{values['backend']}' on {values['device']}, "
+                               f"images on {images.topic_name} ({images.msg_type.__name__}), camera info on "
+                               f"{self.resolve_topic_name(info_topic) if info_topic else '(none: assumed field of view)'}")
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -101,15 +123,16 @@ class EncoderNode(Node):
         for view in views:
             self._pub.publish(convert.to_cdr(view))
 
-    def _on_image(self, data: bytes) -> None:
+    def _on_image(self, data: bytes, msgtype: str) -> None:
         try:
-            msg = convert.from_cdr(data, "sensor_msgs/msg/Image")
-            pixels = convert.image_from_msg(msg)
+            msg = convert.from_cdr(data, msgtype)
         except InvalidInput as exc:
             self.core.reject("image", exc)
             return
-        self._publish(self.core.on_image(convert.stamp_to_ns(msg.header.stamp), msg.header.frame_id, pixels,
-                                         self._now_ns()))
+        self._publish(self.core.on_image_msg(msg, self._now_ns()))
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        self._publish(self.core.on_camera_info_msg(msg, self._now_ns()))
 
     def _on_ground_truth(self, data: bytes) -> None:
         try:
