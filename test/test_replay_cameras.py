@@ -114,7 +114,8 @@ def test_views_pick_their_checkpoint_and_a_mismatch_names_both_token_shapes(tmp_
     with pytest.raises(CheckpointError, match=r"task_tokens \(\d+, \d+\).*task_tokens \(\d+, \d+\)") as err:
         replay_bag(lying, tmp_path / "x.mcap", params={"fusion_mode": "jrn"})
     assert "encoder 'landmarks'" in str(err.value)
-    assert main(["replay", str(lying), "--out", str(tmp_path / "y.mcap"), "--quiet", "-p", "fusion_mode:=jrn"]) == 1
+    # a fusion checkpoint that does not fit the views is a configuration error (exit 2), as every bad checkpoint
+    assert main(["replay", str(lying), "--out", str(tmp_path / "y.mcap"), "--quiet", "-p", "fusion_mode:=jrn"]) == 2
     assert "hand_tokens" in capsys.readouterr().err
 
 
