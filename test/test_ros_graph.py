@@ -125,7 +125,9 @@ def test_camera_killed_half_way_fusion_goes_on_with_three_views(tmp_path, ros_do
         g.stop("recorder")
     records = read_jsonl(tmp_path / "bodies.jsonl")
     sets = received_sets(records)
-    last_cam3 = max(r["stamp_ns"] for r in read_jsonl(tmp_path / "cam3.jsonl"))
+    # the kill may land between cam3's last publish and its log line: that view can still be fused
+    logged = [r["stamp_ns"] for r in read_jsonl(tmp_path / "cam3.jsonl")]
+    last_cam3 = max(logged + [s["cam3"] for s in sets if "cam3" in s])
     before = [s for s in sets if max(s.values()) <= last_cam3]
     after = [s for s in sets if min(s.values()) > last_cam3 + 20_000_000]
     frames_after = sum(r["stamp_ns"] > last_cam3 + 20_000_000 for r in read_jsonl(tmp_path / "cam1.jsonl"))
