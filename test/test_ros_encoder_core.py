@@ -55,6 +55,34 @@ def test_duplicate_and_backwards_image_stamps_are_dropped():
     assert len(warnings) == 2
 
 
+def _feed(core, stamps, period_ns=100 * MS):
+    """Images at these stamps, arriving one period apart on a steady clock; the stamps published."""
+    return [v.stamp_ns for k, stamp in enumerate(stamps) for v in core.on_image(stamp, "f", image(), k * period_ns)]
+
+
+def test_a_looped_recording_starts_the_camera_over_instead_of_locking_it_out():
+    core, stats, warnings = make()
+    one_pass = [k * 100 * MS for k in range(20)]
+    published = _feed(core, one_pass * 3)
+    assert published == one_pass * 3  # the first image after each jump waits for the next, then both go out
+    assert stats.counters["time_jumps"] == 2 and not stats.drops
+    assert sum("went back from 1.900 s to 0.000 s" in w for w in warnings) == 2
+
+
+def test_one_image_stamped_far_ahead_is_dropped_and_the_next_one_goes_out():
+    core, stats, _ = make()
+    stamps = [k * 100 * MS for k in range(10)]
+    stamps[5] += 5_000 * MS
+    assert _feed(core, stamps) == stamps[:5] + stamps[6:]
+    assert stats.drops == {"stamp_outlier": 1}
+
+
+def test_an_image_held_at_the_end_of_a_recording_goes_out_on_flush():
+    core, _, _ = make()
+    assert _feed(core, [0, 100 * MS, 9_000 * MS]) == [0, 100 * MS]
+    assert [v.stamp_ns for v in core.flush()] == [9_000 * MS]
+
+
 def test_ground_truth_pairs_by_stamp_in_either_order():
     backend = FakeBackend()
     core, stats, _ = make(needs_gt=True, backend=backend)

@@ -33,6 +33,8 @@
                                 #   backend assumes its field of view, said once in the log and diagnostics)
     camera_info_wait: 1.0       # seconds of images that wait for the first CameraInfo before going on without
     ground_truth_queue: 30      # simulated: images / ground truths held while waiting for a partner
+    max_stamp_jump: 0.25        # an image that moves the stamps further waits for the next one: a lone
+                                #   outlier is dropped, a confirmed jump back (bag loop) starts the camera over
     image_qos:
       reliability: best_effort  # image subscription: best_effort (sensor data) | reliable
       depth: 10                 # keep last N images

@@ -9,7 +9,11 @@ The live node and offline replay both feed messages here (`on_image_msg`, `on_ca
   image (CameraInfo binning_x / binning_y > 1) is scaled back up to the camera's resolution first,
   so estimates are in the camera's full pixels whatever binning a driver chose. Until the first CameraInfo arrives images wait, at most
   `camera_info_wait_ns` of image time; when none has come by then the backend's assumed field of
-  view is used, said once in the log and in diagnostics ('intrinsics'), until one arrives.
+  view is used, said once in the log and in diagnostics ('intrinsics'), until one arrives;
+- image stamps screened as the fusion node screens view stamps (core.view_gate.StampGuard): one image
+  stamped far ahead or behind waits for the next; a lone outlier is dropped (stamp_outlier), a
+  confirmed jump back (a looped or restarted bag, sim time reset) starts the camera over (time_jumps)
+  instead of locking it out as "backwards" until the old stamps are passed again.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 from muc_ros.bag import convert as C
 from muc_ros.bag.images import image_from_msg
 from muc_ros.core.diagnostics import NodeStats
+from muc_ros.core.view_gate import StampGuard
 from muc_ros.encoder.base import EncoderBackend
 from muc_ros.geometry.calibration import CameraCalibration
 from muc_ros.geometry.types import BodyGroundTruth, ImageFrame, InvalidInput, ViewEstimate
@@ -38,12 +43,13 @@ class EncoderCore:
     ground-truth messages are then paired by equal stamps, each side waiting at most `queue` messages.
     use_camera_info: pair images with CameraInfo (False: never wait, the backend's own intrinsics).
     warn(key, message): a throttled warning; say(message): a message logged once (info level).
+    max_stamp_jump_ns: the largest step one image may move the camera's stamps (see the module docstring).
     """
 
     def __init__(self, camera_id: str, backend: EncoderBackend, stats: NodeStats, warn: Callable[[str, str], None],
                  needs_ground_truth: bool = False, queue: int = 30, use_camera_info: bool = False,
                  camera_info_wait_ns: int = 1_000_000_000, say: Optional[Callable[[str], None]] = None,
-                 camera_info_source: str = "camera_info"):
+                 camera_info_source: str = "camera_info", max_stamp_jump_ns: int = 250_000_000):
         if queue < 1:
             raise ValueError(f"queue: got {queue}, expected >= 1")
         self.camera_id = camera_id
@@ -63,6 +69,7 @@ class EncoderCore:
         self._waiting_since_ns = 0
         self._assumed = False
         self._last_stamp: Optional[int] = None
+        self._guard = StampGuard(max_stamp_jump_ns)
         stats.expect(["image"] + (["camera_info"] if use_camera_info else [])
                      + (["ground_truth"] if needs_ground_truth else []))
         stats.note(INTRINSICS_NOTE, "waiting for camera_info" if use_camera_info else "assumed field of view "
@@ -81,6 +88,30 @@ class EncoderCore:
     def on_image(self, stamp_ns: int, frame_id: str, pixels: np.ndarray, now_ns: int) -> List[ViewEstimate]:
         """pixels (H, W, 3) uint8 RGB. Returns the estimates to publish (0 or more)."""
         self.stats.received("image", now_ns)
+        screened = self._guard.offer("image", stamp_ns, (stamp_ns, frame_id, pixels), now_ns)
+        for (dropped_ns, _, _), reason in screened.dropped:
+            self.reject("image", InvalidInput(f"image stamped {dropped_ns} ns: its stamp jumped and the next image "
+                                              "did not follow it", reason))
+        if screened.jump_back is not None:
+            self._time_jump(*screened.jump_back)
+        out: List[ViewEstimate] = []
+        for _, item in screened.passed:
+            out += self._accept(*item, now_ns)
+        return out
+
+    def _time_jump(self, from_ns: int, to_ns: int) -> None:
+        """The image stamps went back from from_ns to to_ns (ns) and stayed there: start the camera over."""
+        self._last_stamp = None
+        for pending in (self._images, self._truths):
+            for stamp in [s for s in pending if s > to_ns + self._guard.max_jump_ns]:
+                del pending[stamp]
+                self.stats.drop("time_jump")
+        self.stats.count("time_jumps")
+        self.warn("time_jump", f"camera '{self.camera_id}': image stamps went back from {from_ns / 1e9:.3f} s to "
+                               f"{to_ns / 1e9:.3f} s (a looped or restarted recording?): starting over")
+
+    def _accept(self, stamp_ns: int, frame_id: str, pixels: np.ndarray, now_ns: int) -> List[ViewEstimate]:
+        """An image past the stamp screening: duplicates and small steps back are dropped here."""
         if self._last_stamp is not None and stamp_ns <= self._last_stamp:
             reason = "duplicate_stamp" if stamp_ns == self._last_stamp else "stamp_backwards"
             return self.reject("image", InvalidInput(
@@ -144,8 +175,12 @@ class EncoderCore:
         return self._estimate(dataclasses.replace(frame, ground_truth=truth))
 
     def flush(self) -> List[ViewEstimate]:
-        """At the end of a recording: images still waiting for a first CameraInfo go on without one."""
-        return self._go_on_without_camera_info() if self._waiting else []
+        """At the end of a recording: an image held by the stamp screening goes on (no next image will
+        judge it), and images still waiting for a first CameraInfo go on without one."""
+        out: List[ViewEstimate] = []
+        for stamp_ns, frame_id, pixels in self._guard.reset():
+            out += self._accept(stamp_ns, frame_id, pixels, stamp_ns)
+        return out + (self._go_on_without_camera_info() if self._waiting else [])
 
     def reject(self, source: str, error: InvalidInput) -> List[ViewEstimate]:
         """Count and (throttled) warn about a bad message; nothing to publish."""

@@ -194,6 +194,11 @@ ENCODER_PARAMS: Tuple[ParamSpec, ...] = (
               "encoder goes on with its assumed field of view", low=0, high=MAX_SECONDS, unit="seconds"),
     ParamSpec("ground_truth_queue", 30, "simulated backend: images or ground-truth messages kept while "
               "waiting for their partner with the same stamp", low=1, high=MAX_COUNT),
+    ParamSpec("max_stamp_jump", 0.25, "largest step one image may move the camera's stamps, seconds: an image "
+              "further ahead of the previous one (beyond the time between their arrivals) or behind it waits for "
+              "the next image; a lone outlier is dropped (stamp_outlier), a confirmed jump back (bag loop, seek, "
+              "restart) starts the camera over (time_jumps)", low=0.0, low_open=True, high=MAX_SECONDS,
+              unit="seconds"),
     *qos_specs("image_qos", "the image subscription (sensor data: best effort)", "best_effort"),
     *qos_specs("qos", "the view_estimate publisher and the ground_truth subscription"),
 )

@@ -89,6 +89,7 @@ class EncoderNode(Node):
                                 needs_ground_truth=values["backend"] in GROUND_TRUTH_BACKENDS,
                                 queue=values["ground_truth_queue"], use_camera_info=bool(info_topic),
                                 camera_info_wait_ns=int(values["camera_info_wait"] * 1e9),
+                                max_stamp_jump_ns=int(values["max_stamp_jump"] * 1e9),
                                 say=self.get_logger().info,
                                 camera_info_source=self.resolve_topic_name(info_topic) if info_topic else "")
         out_qos = qos(values, "qos")
