@@ -11,7 +11,7 @@ import torch
 
 from muc_ros.body import JOINT_NAMES, PARENTS, BodyModel, load_body_model
 from muc_ros.body.embedded import embedded_model_path, write_full_size_model
-from muc_ros.body.fixed_matmul import fixed_product, pack
+from muc_ros.body.fixed_matmul import KERNEL_ENV, KERNELS, FixedProduct, batch_bucket, fixed_product, pack
 from muc_ros.body.lbs import KinematicTree, axis_angle_to_matrix
 
 
@@ -169,31 +169,63 @@ def test_fixed_product_packed_matches_matmul_with_gradients():
     assert (x.grad - want).abs().max() <= 1e-5 * want.abs().max()
 
 
-def test_float32_gradients_match_float64(full_file):
-    """Gradients through the packed float32 products equal those of the float64 (plain matmul) layer."""
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_float32_gradients_match_float64(full_file, kernel, monkeypatch):
+    """Gradients through each float32 product kernel equal those of the float64 (plain matmul) layer."""
+    monkeypatch.setenv(KERNEL_ENV, kernel)
     grads = {}
     for dtype in (torch.float32, torch.float64):
         model = load_body_model(full_file, dtype=dtype)
-        assert (model._packed_blend is not None) == (dtype == torch.float32)
         kw = {k: v.to(dtype) for k, v in _params(2, torch.float64, 45, 10, 10, seed=5).items()}
         leaves = {k: kw[k].requires_grad_() for k in ("body_pose", "betas", "left_hand_pose")}
         out = model(**kw)
+        assert model.product_kernels["blend"] == ({2: kernel} if dtype == torch.float32 else {})
+        assert model._blend.holds_packed_copy == (dtype == torch.float32 and kernel == "onednn")
         (out.vertices.sin().sum() + out.joints.square().sum()).backward()
         grads[dtype] = {k: v.grad.double() for k, v in leaves.items()}
     for key, want in grads[torch.float64].items():
         assert (grads[torch.float32][key] - want).abs().max() <= 1e-4 * want.abs().max(), key
 
 
-def test_moving_and_copying_the_model_repacks(full_file):
+def test_moving_and_copying_the_model_rebuilds_the_products(full_file, monkeypatch):
+    monkeypatch.setenv(KERNEL_ENV, "onednn")
     model = load_body_model(full_file)
     kw = _params(3, torch.float64, 45, 10, 10, seed=7)
     want = model.double()(**kw).vertices
-    assert model._packed_blend is None and model.dtype == torch.float64
+    assert not model._blend.holds_packed_copy and model.dtype == torch.float64
     got = model.float()(**{k: v.float() for k, v in kw.items()}).vertices
-    assert model._packed_blend is not None and (got.double() - want).abs().max() <= 1e-4
+    assert model._blend.holds_packed_copy and (got.double() - want).abs().max() <= 1e-4
     copied = copy.deepcopy(model)  # the packed copies have no storage: rebuilt, not copied
-    assert copied._packed_blend is not None
+    assert copied._blend is not model._blend and copied._blend.weight is copied.blend_dirs
     assert torch.equal(copied(**{k: v.float() for k, v in kw.items()}).vertices, got)
+
+
+def test_fixed_product_measures_once_per_batch_bucket_and_shape(monkeypatch):
+    """auto: the first call of a batch bucket times the kernels; later calls, and other products of the
+    same shape, reuse the choice; the packed copy is held only while a bucket runs on it."""
+    monkeypatch.delenv(KERNEL_ENV, raising=False)
+    g = torch.Generator().manual_seed(2)
+    weight, bias = torch.randn(37, 211, generator=g), torch.randn(211, generator=g)  # a shape no other test uses
+    first = FixedProduct(weight, bias)
+    x = torch.randn(3, 37, generator=g)
+    assert torch.allclose(first(x), torch.addmm(bias, x, weight), atol=1e-4)
+    assert list(first.kernels) == [4] and first.kernels[4] in KERNELS
+    assert first.holds_packed_copy == (first.kernels[4] == "onednn")
+    measured = []
+    monkeypatch.setattr(FixedProduct, "_measure", lambda self, x: measured.append(len(x)) or "mkl")
+    second = FixedProduct(weight.clone(), bias)
+    second(x[:1])  # bucket 1: not measured yet
+    second(x)      # bucket 4: the first product's choice
+    assert measured == [1] and second.kernels == {1: "mkl", 4: first.kernels[4]}
+    assert [batch_bucket(n) for n in (1, 2, 3, 4, 5, 16, 17)] == [1, 2, 4, 4, 8, 16, 32]
+
+
+def test_fixed_product_kernel_pin_is_checked(monkeypatch):
+    monkeypatch.setenv(KERNEL_ENV, "blas")
+    with pytest.raises(ValueError, match="MUC_ROS_BODY_KERNEL: got 'blas', allowed: auto, onednn, mkl"):
+        FixedProduct(torch.ones(2, 2))
+    with pytest.raises(ValueError, match="kernel: got 'fast'"):
+        FixedProduct(torch.ones(2, 2), kernel="fast")
 
 
 def test_kinematic_tree_rejects_levels_that_do_not_follow_the_parents():

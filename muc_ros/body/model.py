@@ -4,8 +4,9 @@ Same model and output order as the smplx library (joints: 55 skinned, 21 read of
 landmarks, then optionally 17 face-contour landmarks), written for speed: joints come straight from
 the betas through a precomputed regressor; shape, expression and pose blend shapes are one product
 with one constant matrix (pose correctives skipped when the file has none), kept in planar (x, y, z)
-vertex order so skinning is contiguous multiply-adds; constant matrices go through oneDNN prepacked
-on CPU float32 (see fixed_matmul); the kinematic chain runs one batched step per tree level.
+vertex order so skinning is contiguous multiply-adds; products with the constant matrices run on the
+kernel measured fastest for the CPU and batch size (see fixed_matmul); the kinematic chain runs one
+batched step per tree level.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from muc_ros.body.fixed_matmul import fixed_product, pack
+from muc_ros.body.fixed_matmul import FixedProduct
 from muc_ros.body.lbs import KinematicTree, axis_angle_to_matrix, landmarks_from_faces, skin, transform_rows
 from muc_ros.body.model_file import (
     EXPRESSION_SPACE_DIM, SHAPE_SPACE_DIM, ModelData, read_model_file, resolve_model_path,
@@ -116,12 +117,17 @@ class BodyModel(nn.Module):
         self._pack()
 
     def _pack(self) -> None:
-        """oneDNN copies of the constant matrices for the current device and dtype (None: plain matmul)."""
-        self._packed_blend = pack(self.blend_dirs)
-        self._packed_skin = pack(self.lbs_weights.T)
+        """The products with the constant matrices, for the current device and dtype."""
+        self._blend = FixedProduct(self.blend_dirs, self.rest_planar)
+        self._skin = FixedProduct(self.lbs_weights.T)
+
+    @property
+    def product_kernels(self) -> Dict[str, Dict[int, str]]:
+        """The kernel each constant product runs on per batch bucket so far: {'blend': {1: 'onednn'}, 'skin': ...}."""
+        return {"blend": self._blend.kernels, "skin": self._skin.kernels}
 
     def __getstate__(self) -> dict:  # copy.deepcopy, pickle: packed copies have no storage to copy
-        return {**super().__getstate__(), "_packed_blend": None, "_packed_skin": None}
+        return {**super().__getstate__(), "_blend": None, "_skin": None}
 
     def __setstate__(self, state: dict) -> None:
         super().__setstate__(state)
@@ -231,10 +237,10 @@ class BodyModel(nn.Module):
         if self.has_posedirs:  # pose-corrective inputs: R - I of every non-root joint
             eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
             blend_in = torch.cat([coeffs, (rot[:, 1:] - eye).reshape(bsz, -1)], 1)
-        v_posed = fixed_product(blend_in, self.blend_dirs, self._packed_blend, self.rest_planar)  # (B, 3V)
+        v_posed = self._blend(blend_in)  # (B, 3V)
         j_rest = self.j_template + (coeffs @ self.j_shape_dirs).reshape(bsz, NUM_JOINTS, 3)
         posed_joints, skin_r, skin_t = self._tree.transforms(rot, j_rest)
-        blended = fixed_product(transform_rows(skin_r, skin_t), self.lbs_weights.T, self._packed_skin)
+        blended = self._skin(transform_rows(skin_r, skin_t))
         vertices = skin(v_posed.reshape(bsz, 3, -1), blended.reshape(bsz, 3, 4, -1), trans)
 
         skinned_joints = posed_joints + trans[:, None]
