@@ -58,7 +58,12 @@ def params_to_msg(params: SmplxParams):
 
 
 def params_from_msg(msg, where: str = "") -> SmplxParams:
-    return SmplxParams(**{name: np.asarray(getattr(msg, name), np.float32) for name in SMPLX_FIELDS}).validated(where)
+    return _unchecked_params(msg).validated(where)
+
+
+def _unchecked_params(msg) -> SmplxParams:
+    """The message's arrays as they are; validated() by whoever embeds them (a view checks its params)."""
+    return SmplxParams(**{name: np.asarray(getattr(msg, name), np.float32) for name in SMPLX_FIELDS})
 
 
 # --- ViewEstimate ----------------------------------------------------------------------------------
@@ -108,7 +113,7 @@ def view_from_msg(msg) -> ViewEstimate:
         stamp_ns=stamp_to_ns(msg.header.stamp),
         camera_id=msg.camera_id,
         frame_id=msg.header.frame_id,
-        params=params_from_msg(msg.params, where),
+        params=_unchecked_params(msg.params),  # checked with the view, below
         camera_estimate=np.asarray(msg.camera_estimate, np.float32),
         task_tokens=_tokens_from(msg.task_tokens, msg.task_tokens_shape, "task_tokens", where),
         hand_tokens=_tokens_from(msg.hand_tokens, msg.hand_tokens_shape, "hand_tokens", where),

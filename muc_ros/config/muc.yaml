@@ -73,6 +73,9 @@
     fusion_checkpoint: ""       # fusion network checkpoint ("" = the one shipped for `encoder`)
     body_model_path: ""         # SMPL-X .npz ("" = the embedded default body model)
     fusion_mode: jrn+srn        # jrn+srn | jrn | average
+    srn_rate: 0.0               # most SRN passes per second (betas / expression weights); the sets
+                                #   between reuse each camera's last SRN logits (0 = every set)
+    network_precision: auto     # auto | float32 | bfloat16 (auto: bf16 where the CPU has AMX / AVX-512 BF16)
     device: cpu                 # cpu | cuda | cuda:<index>
     # outputs
     mesh_rate: 15.0             # most BodyMesh messages per second (0 = off)

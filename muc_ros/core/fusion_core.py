@@ -356,4 +356,5 @@ def create_pipeline(values: Dict[str, Any]):
     return FusionPipeline.create(checkpoint=values["fusion_checkpoint"] or None,
                                  body_model_path=values["body_model_path"] or None,
                                  mode=values["fusion_mode"], device=values["device"],
-                                 encoder_name=values["encoder"])
+                                 encoder_name=values["encoder"], precision=values["network_precision"],
+                                 srn_rate=values["srn_rate"], srn_tolerance_s=values["slop"])

@@ -55,6 +55,7 @@ def _unique_names(v) -> bool:
 
 QOS_RELIABILITY = ("reliable", "best_effort")
 FUSION_MODES = ("jrn+srn", "jrn", "average")
+NETWORK_PRECISIONS = ("auto", "float32", "bfloat16")  # muc_ros.fusion.precision.PRECISIONS
 
 
 def qos_specs(prefix: str, what: str, reliability: str = "reliable") -> Tuple[ParamSpec, ...]:
@@ -114,6 +115,12 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
     ParamSpec("fusion_checkpoint", "", "fusion network checkpoint ('' = the one shipped for `encoder`)"),
     ParamSpec("body_model_path", "", "SMPL-X model file (.npz) ('' = the embedded default body model)"),
     ParamSpec("fusion_mode", "jrn+srn", "how views are fused", choices=FUSION_MODES),
+    ParamSpec("srn_rate", 0.0, "jrn+srn: most SRN passes (UV maps + U-Net: betas and expression weights) per second "
+              "of set stamps; the sets between mix their own betas and expression with each camera's last SRN "
+              "logits (0 = every set)", check=_non_negative, allowed="a number >= 0 (Hz)"),
+    ParamSpec("network_precision", "auto", "precision of the JRN and SRN products: bfloat16 runs them on the "
+              "CPU's bf16 units (AMX, AVX-512 BF16) through oneDNN, within a stated tolerance of float32; auto = "
+              "bfloat16 only where the CPU has native bf16", choices=NETWORK_PRECISIONS),
     ParamSpec("device", "cpu", "torch device of the fusion network",
               check=lambda v: v == "cpu" or v == "cuda" or (v.startswith("cuda:") and v[5:].isdigit()),
               allowed="cpu, cuda or cuda:<index>"),

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from muc_ros.fusion.mixing import mix_rotations, normalise_scores
+from muc_ros.fusion.precision import network_autocast
 
 NUM_BODY = 21
 NUM_HAND = 15
@@ -81,8 +82,9 @@ class JointReweighting(nn.Module):
         hand_tok = hand_tokens[:, :, self.hand_token_index]  # (B, V, 30, Dh)
         hand_in = torch.cat([hand_tok, cam[:, :, None].expand(-1, -1, hand_tok.shape[2], -1),
                              self.hand_embed.expand(b, v, -1, -1)], -1)
-        body = self.mlp_body(body_in).squeeze(-1)  # (B, V, 22): 21 body joints then jaw
-        hand = self.mlp_hand(hand_in).squeeze(-1)  # (B, V, 30)
+        with network_autocast(self):
+            body = self.mlp_body(body_in).squeeze(-1).float()  # (B, V, 22): 21 body joints then jaw
+            hand = self.mlp_hand(hand_in).squeeze(-1).float()  # (B, V, 30)
         return torch.cat([body[..., :NUM_BODY], hand, body[..., NUM_BODY:]], -1)
 
     def forward(self, task_tokens: torch.Tensor, hand_tokens: torch.Tensor, camera: torch.Tensor, pose: torch.Tensor,

@@ -17,6 +17,7 @@ from torch import nn
 
 from muc_ros import __version__
 from muc_ros.fusion.jrn import JointReweighting
+from muc_ros.fusion.precision import resolve_precision
 from muc_ros.fusion.srn import SurfaceReweighting
 
 CHECKPOINT_FORMAT = "muc_ros.fusion/1"
@@ -72,6 +73,13 @@ class MucFusion(nn.Module):
         self.jrn = JointReweighting(config.task_tokens, config.hand_tokens, config.jrn_hidden, config.jrn_embed)
         self.srn = SurfaceReweighting(config.task_tokens, config.srn_map_size, config.num_betas, config.num_expression,
                                       config.srn_channels, config.srn_hidden)
+
+    def set_precision(self, precision: str) -> str:
+        """Run the networks' products in 'float32' or 'bfloat16' ('auto': bfloat16 where the CPU has native
+        bf16; see fusion.precision). Returns the precision chosen."""
+        chosen = resolve_precision(precision)
+        self.jrn.precision = self.srn.precision = chosen
+        return chosen
 
     @property
     def token_shapes(self) -> Dict[str, Tuple[int, int]]:

@@ -11,6 +11,14 @@ Modes: "average" (plain mean of the views' pose, betas and expression), "jrn" (J
 betas / expression), "jrn+srn" (JRN pose, SRN betas / expression). Mixing of rotations:
 "axis_angle" (the paper's) or "so3" (chordal L2 mean).
 
+srn_period_ns (jrn+srn): the SRN (the UV maps of every view and the U-Net, ~85 % of the fusion time)
+runs on a set at most once per period, by set stamps; the sets in between mix their own views'
+betas and expression with the logits the SRN gave the same cameras at the last set it ran on (the
+softmax over views is taken again, over the views present). A set with a camera the last SRN set
+did not have, or a stamp before it, runs the SRN itself. Which sets run it depends only on the
+order and stamps of the sets, so the live node (one set at a time) and replay (batches, workers)
+fuse alike. 0 = every set (fuse() is then a pure function of its views).
+
 Root orientation, translation and eye poses are not fused (the cameras are uncalibrated): they
 are the reference view's. If the reference camera is not among the valid views, the first valid
 view in camera-id order serves as reference and FusedBody.reference_camera_id / frame_id say so.
@@ -20,7 +28,10 @@ raises InvalidInput (reason "no_valid_view").
 
 from __future__ import annotations
 
+import itertools
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -35,6 +46,8 @@ from muc_ros.fusion.surface import BODY_CHUNK, SurfaceMaps
 from muc_ros.geometry.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
 FUSION_MODES = ("average", "jrn", "jrn+srn")
+#: SRN logits kept for later sets (by set): the live node needs the last one, 2 replay workers a few
+_SRN_CACHE_SETS = 8
 
 
 @dataclass
@@ -52,7 +65,8 @@ class FusionOutput:
 @dataclass
 class BatchFusion:
     """Fused parameters of a batch (tensors): pose (B,52,3) rad, betas (B,NB), expression (B,NE) and
-    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE)."""
+    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE); with srn_reuse (jrn+srn) the
+    SRN logits of the rows it ran on, betas (R,V,NB) and expression (R,V,NE)."""
 
     pose: torch.Tensor
     betas: torch.Tensor
@@ -60,18 +74,39 @@ class BatchFusion:
     joint_weights: torch.Tensor
     betas_weights: torch.Tensor
     expression_weights: torch.Tensor
+    srn_logits: Optional[Tuple[torch.Tensor, torch.Tensor]] = None
 
 
 @dataclass
+class SrnReuse:
+    """Which rows of a batch run the SRN, and where every view takes its SRN logits from.
+
+    rows (R,) long: the rows the SRN runs on. index (B, V) long: per view, a row of the logits table
+    [the run rows' views, flattened (R*V); then `earlier`]. earlier: logits of views fused before,
+    betas (E, NB) and expression (E, NE). Padded views may point anywhere (their weight is 0)."""
+
+    rows: torch.Tensor
+    index: torch.Tensor
+    earlier: Tuple[torch.Tensor, torch.Tensor]
+
+
+@dataclass(eq=False)
 class PreparedSet:
     """A checked synchronised set (FusionPipeline.prepare): its valid views (input order), the
-    reference view, the stamp (ns), the masked views (camera_id -> reason), the checks' time (ms)."""
+    reference view, the stamp (ns), the masked views (camera_id -> reason), the checks' time (ms),
+    a serial number (order of prepare), and the set whose SRN logits it mixes with (None: its own)."""
 
     views: List[ViewEstimate]
     reference: ViewEstimate
     stamp_ns: int
     masked: Dict[str, str]
     check_ms: float
+    serial: int = 0
+    srn_source: Optional["PreparedSet"] = None
+
+    @property
+    def camera_ids(self) -> List[str]:
+        return [v.camera_id for v in self.views]
 
 
 def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:
@@ -80,9 +115,10 @@ def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:
 
 
 def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Dict[str, torch.Tensor], mode: str,
-               mixing: str) -> BatchFusion:
+               mixing: str, srn_reuse: Optional[SrnReuse] = None) -> BatchFusion:
     """Fuse stacked views (data keys as in fusion.data: task_tokens, hand_tokens, camera, mask, pose,
-    betas, expression). The one code path the live pipeline, training checks and evaluation share."""
+    betas, expression). The one code path the live pipeline, training checks and evaluation share.
+    srn_reuse (jrn+srn): run the SRN on some rows only and mix every row with the logits it names."""
     if mode not in FUSION_MODES:
         raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
     mask = data["mask"]
@@ -92,47 +128,78 @@ def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Di
     else:
         jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
         jw, pose = jrn.weights, jrn.pose
-    if mode == "jrn+srn":
+    srn_logits = None
+    if mode == "jrn+srn" and srn_reuse is None:
         srn = model.srn(maps.views(pose, data["betas"], data["expression"], mask), data["task_tokens"], data["camera"],
                         data["betas"], data["expression"], mask)
+    elif mode == "jrn+srn":
+        rows, run = srn_reuse.rows, {k: data[k][srn_reuse.rows] for k in ("betas", "expression", "task_tokens", "camera")}
+        if len(rows):
+            srn_logits = model.srn.logits(maps.views(pose[rows], run["betas"], run["expression"], mask[rows]),
+                                          run["task_tokens"], run["camera"], mask[rows])
+        else:  # every set reuses logits of sets fused before
+            srn_logits = (run["betas"], run["expression"])
+        table = [torch.cat([lg.flatten(0, 1), earlier]) for lg, earlier in zip(srn_logits, srn_reuse.earlier)]
+        srn = model.srn.mix(table[0][srn_reuse.index], table[1][srn_reuse.index], data["betas"], data["expression"],
+                            mask)
+    if mode == "jrn+srn":
         bw, ew, betas, expression = srn.betas_weights, srn.expression_weights, srn.betas, srn.expression
     else:
         bw, ew = uniform_weights(mask, data["betas"].shape[-1]), uniform_weights(mask, data["expression"].shape[-1])
         betas, expression = mix_vectors(data["betas"], bw), mix_vectors(data["expression"], ew)
-    return BatchFusion(pose, betas, expression, jw, bw, ew)
+    return BatchFusion(pose, betas, expression, jw, bw, ew, srn_logits)
 
 
 class FusionPipeline:
     """The fusion used by the fusion node and by offline replay (see the module docstring)."""
 
     def __init__(self, model: Optional[MucFusion], body_model, mode: str = "jrn+srn", mixing: str = "axis_angle",
-                 checkpoint_path: str = ""):
+                 checkpoint_path: str = "", srn_period_ns: int = 0, srn_tolerance_ns: int = 0):
         if mode not in FUSION_MODES:
             raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
         if mixing not in MIXING_MODES:
             raise ValueError(f"unknown mixing '{mixing}' (allowed: {', '.join(MIXING_MODES)})")
+        if srn_period_ns < 0 or srn_tolerance_ns < 0:
+            raise ValueError(f"srn_period_ns, srn_tolerance_ns: got {srn_period_ns}, {srn_tolerance_ns}, expected >= 0")
         self.model = model
         self.body_model = body_model
         self.mode = mode
         self.mixing = mixing
         self.checkpoint_path = checkpoint_path
+        #: the SRN runs at most once per this period of set stamps (0 = every set), see the module docstring;
+        #: a set counts as a period later when its stamp is within srn_tolerance_ns (stamp jitter) of it
+        self.srn_period_ns, self.srn_tolerance_ns = int(srn_period_ns), int(srn_tolerance_ns)
         self.num_betas = model.config.num_betas if model is not None else body_model.num_betas
         self.num_expression = model.config.num_expression if model is not None else body_model.num_expression
         self.maps = SurfaceMaps(body_model, model.config.srn_map_size) if model is not None else None
         self._faces = body_model.faces.cpu().numpy().astype(np.int64)
+        self._serials = itertools.count(1)
+        self._srn_last: Optional[PreparedSet] = None  # the last prepared set that runs the SRN itself
+        self._srn_cache: "OrderedDict[int, Dict[str, Tuple[torch.Tensor, torch.Tensor]]]" = OrderedDict()
+        self._srn_cache_lock = threading.Lock()
+
+    @property
+    def precision(self) -> str:
+        """'float32' or 'bfloat16': what the networks' products run in (see fusion.precision)."""
+        return getattr(self.model.jrn, "precision", "float32") if self.model is not None else "float32"
 
     @classmethod
     def create(cls, checkpoint: Optional[str] = None, body_model_path: Optional[str] = None, mode: str = "jrn+srn",
                mixing: str = "axis_angle", device: str = "cpu", body_model=None,
-               encoder_token_shapes: Optional[Dict[str, tuple]] = None, encoder_name: str = "the encoder") -> "FusionPipeline":
+               encoder_token_shapes: Optional[Dict[str, tuple]] = None, encoder_name: str = "the encoder",
+               precision: str = "float32", srn_rate: float = 0.0, srn_tolerance_s: float = 0.0) -> "FusionPipeline":
         """Load the checkpoint (None: the one shipped for `encoder_name`, see fusion.model.default_checkpoint)
         and the body model (None: embedded default).
 
         encoder_token_shapes: the encoder's {'task_tokens': (T, D), 'hand_tokens': (H, Dh)}; a
-        checkpoint trained on other sizes is refused (CheckpointError naming both).
+        checkpoint trained on other sizes is refused (CheckpointError naming both). precision: the
+        networks' ('float32', 'bfloat16' or 'auto', see fusion.precision). srn_rate: most SRN runs per
+        second of set stamps (0 = every set), srn_tolerance_s the stamp jitter allowed for it.
         """
         if device != "cpu":
             raise ValueError(f"device: only 'cpu' is supported by the fusion pipeline, got {device!r}")
+        if srn_rate < 0:
+            raise ValueError(f"srn_rate: got {srn_rate}, expected >= 0 (Hz; 0 = every set)")
         if body_model is None:
             from muc_ros.body import load_body_model
 
@@ -141,7 +208,9 @@ class FusionPipeline:
         model = None
         if mode != "average":
             model, _ = load_model(checkpoint, encoder_token_shapes, encoder_name)
-        return cls(model, body_model, mode, mixing, checkpoint)
+            model.set_precision(precision)
+        return cls(model, body_model, mode, mixing, checkpoint, srn_period_ns=int(1e9 / srn_rate) if srn_rate else 0,
+                   srn_tolerance_ns=int(srn_tolerance_s * 1e9))
 
     @property
     def expected_token_shapes(self) -> Dict[str, tuple]:
@@ -180,7 +249,20 @@ class FusionPipeline:
             detail = ", ".join(f"{k}: {r}" for k, r in masked.items()) or "empty set"
             raise InvalidInput(f"fusion at stamp {stamp_ns}: no valid view ({detail})", "no_valid_view")
         ref = next((v for v in valid if v.camera_id == reference_camera_id), None) or min(valid, key=lambda v: v.camera_id)
-        return PreparedSet(valid, ref, int(stamp_ns), masked, (time.perf_counter() - t0) * 1e3)
+        prepared = PreparedSet(valid, ref, int(stamp_ns), masked, (time.perf_counter() - t0) * 1e3, next(self._serials))
+        prepared.srn_source = self._srn_source(prepared)
+        return prepared
+
+    def _srn_source(self, prepared: PreparedSet) -> Optional[PreparedSet]:
+        """The earlier set whose SRN logits `prepared` reuses, or None when it runs the SRN itself."""
+        if self.mode != "jrn+srn" or not self.srn_period_ns:
+            return None
+        last = self._srn_last
+        if (last is not None and 0 <= prepared.stamp_ns - last.stamp_ns < self.srn_period_ns - self.srn_tolerance_ns
+                and set(prepared.camera_ids) <= set(last.camera_ids)):
+            return last
+        self._srn_last = prepared
+        return None
 
     def fuse(self, views: Sequence[ViewEstimate], reference_camera_id: str, stamp_ns: int) -> FusionOutput:
         """Fuse one synchronised set (any number of views >= 1)."""
@@ -200,7 +282,10 @@ class FusionPipeline:
             return []
         t0 = time.perf_counter()
         with torch.no_grad():
-            fused = fuse_batch(self.model, self.maps, self._stack(sets), self.mode, self.mixing)
+            batch, reuse = self._srn_plan(sets)
+            fused = fuse_batch(self.model, self.maps, self._stack(batch), self.mode, self.mixing, reuse)
+            if reuse is not None:
+                self._remember_srn(batch, reuse, fused.srn_logits)
             params = [self._fused_params(s.reference, fused, b) for b, s in enumerate(sets)]
             bodies = [run_body(self.body_model, params[i:i + BODY_CHUNK]) for i in range(0, len(params), BODY_CHUNK)]
         vertices = torch.cat([o.vertices for o in bodies]).float().numpy()
@@ -221,6 +306,54 @@ class FusionPipeline:
             outputs.append(FusionOutput(body=body, vertices=vertices[b], joints=joints[b], faces=self._faces,
                                         masked=dict(s.masked)))
         return outputs
+
+    def _srn_plan(self, sets: Sequence[PreparedSet]) -> Tuple[List[PreparedSet], Optional[SrnReuse]]:
+        """The rows to fuse (the sets, then the earlier sets they reuse whose logits are no longer
+        cached: fused again, not output) and the SrnReuse (None: every set runs the SRN itself)."""
+        if all(s.srn_source is None for s in sets):
+            return list(sets), None
+        batch = list(sets)
+        row_of = {s.serial: b for b, s in enumerate(batch)}
+        earlier: Dict[int, Dict[str, Tuple[torch.Tensor, torch.Tensor]]] = {}  # source serial -> camera -> logits
+        for s in sets:
+            source = s.srn_source
+            if source is None or source.serial in row_of or source.serial in earlier:
+                continue
+            cached = self._cached_srn(source.serial)
+            if cached is None:
+                row_of[source.serial] = len(batch)
+                batch.append(source)
+            else:
+                earlier[source.serial] = cached
+        runs = [b for b, s in enumerate(batch) if s.srn_source is None]
+        num_views = max(len(s.views) for s in batch)
+        where = {(batch[b].serial, cam): k * num_views + i for k, b in enumerate(runs)
+                 for i, cam in enumerate(batch[b].camera_ids)}
+        table: List[Tuple[torch.Tensor, torch.Tensor]] = []
+        for serial, logits in earlier.items():
+            for cam, pair in logits.items():
+                where[(serial, cam)] = len(runs) * num_views + len(table)
+                table.append(pair)
+        index = torch.tensor([[where[((s.srn_source or s).serial, cam)] for cam in s.camera_ids]
+                              + [0] * (num_views - len(s.views)) for s in batch])
+        stacked = tuple(torch.stack([pair[k] for pair in table]) if table else torch.zeros(0, size)
+                        for k, size in enumerate((self.num_betas, self.num_expression)))
+        return batch, SrnReuse(torch.tensor(runs, dtype=torch.long), index, stacked)
+
+    def _cached_srn(self, serial: int) -> Optional[Dict[str, Tuple[torch.Tensor, torch.Tensor]]]:
+        with self._srn_cache_lock:
+            return self._srn_cache.get(serial)
+
+    def _remember_srn(self, batch: Sequence[PreparedSet], reuse: SrnReuse,
+                      logits: Tuple[torch.Tensor, torch.Tensor]) -> None:
+        """Keep the logits of the sets the SRN ran on, per camera, for the sets after them (a few sets)."""
+        with self._srn_cache_lock:
+            for k, r in enumerate(reuse.rows.tolist()):
+                source = batch[r]
+                self._srn_cache[source.serial] = {cam: (logits[0][k, i], logits[1][k, i])
+                                                  for i, cam in enumerate(source.camera_ids)}
+            while len(self._srn_cache) > _SRN_CACHE_SETS:
+                self._srn_cache.popitem(last=False)
 
     @staticmethod
     def _fused_params(ref: ViewEstimate, fused: BatchFusion, b: int) -> SmplxParams:

@@ -21,6 +21,7 @@ from torch import nn
 
 from muc_ros.fusion.jrn import CAMERA_TOKEN, camera_features
 from muc_ros.fusion.mixing import mix_vectors, normalise_scores
+from muc_ros.fusion.precision import network_autocast
 
 SHAPE_TOKEN = 0
 MAP_CHANNELS = 6
@@ -110,28 +111,42 @@ class SurfaceReweighting(nn.Module):
         toks = self.cond_tokens(task_tokens[:, [CAMERA_TOKEN, SHAPE_TOKEN]])
         return torch.cat([cam[:, None], toks], 1) + self.cond_type
 
-    def forward(self, maps: torch.Tensor, task_tokens: torch.Tensor, camera: torch.Tensor, betas: torch.Tensor,
-                expression: torch.Tensor, mask: torch.Tensor) -> SrnOutput:
-        """maps (B, V, 6, S, S); task_tokens (B, V, T, D); camera (B, V, 3); betas (B, V, NB);
-        expression (B, V, NE); mask (B, V) bool."""
+    def logits(self, maps: torch.Tensor, task_tokens: torch.Tensor, camera: torch.Tensor,
+               mask: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """Each view's own betas (B, V, NB) and expression (B, V, NE) logits, 0 where masked: a view's
+        depend on its maps and camera alone, the softmax over views (forward) mixes them.
+        maps (B, V, 6, S, S); task_tokens (B, V, T, D); camera (B, V, 3); mask (B, V) bool."""
         b, v = mask.shape
         s = self.map_size
         if maps.shape != (b, v, MAP_CHANNELS, s, s):
             raise ValueError(f"SRN: got maps {tuple(maps.shape)}, expected {(b, v, MAP_CHANNELS, s, s)}")
+        idx = mask.reshape(-1).nonzero().squeeze(1)  # the valid views: masked ones (padding) are not run
+        flat = lambda x: x.reshape((b * v,) + x.shape[2:])[idx]  # noqa: E731
+        with network_autocast(self):
+            cond = self.condition(flat(task_tokens), flat(camera))
+            weight_maps = torch.cat([self.unet(m, c) for m, c in
+                                     zip(flat(maps).split(UNET_CHUNK), cond.split(UNET_CHUNK))])  # (n, 2, S, S)
+
+        def logits(mlp: nn.Module, channel: int) -> torch.Tensor:  # (B, V, K), 0 where masked
+            with network_autocast(self):
+                out = mlp(weight_maps[:, channel].flatten(1)).float()
+            return out.new_zeros(b * v, out.shape[1]).index_copy(0, idx, out).reshape(b, v, -1)
+
+        return logits(self.mlp_betas, 0), logits(self.mlp_expression, 1)
+
+    def mix(self, logits_betas: torch.Tensor, logits_expression: torch.Tensor, betas: torch.Tensor,
+            expression: torch.Tensor, mask: torch.Tensor) -> SrnOutput:
+        """Weights (masked softmax over views of the logits) and the fused betas / expression.
+        logits_* and betas (B, V, NB), expression (B, V, NE); mask (B, V) bool."""
         if betas.shape[-1] != self.num_betas or expression.shape[-1] != self.num_expression:
             raise ValueError(f"SRN: got {betas.shape[-1]} betas and {expression.shape[-1]} expression coefficients, "
                              f"expected {self.num_betas} and {self.num_expression}")
-        idx = mask.reshape(-1).nonzero().squeeze(1)  # the valid views: masked ones (padding) are not run
-        flat = lambda x: x.reshape((b * v,) + x.shape[2:])[idx]  # noqa: E731
-        cond = self.condition(flat(task_tokens), flat(camera))
-        weight_maps = torch.cat([self.unet(m, c) for m, c in
-                                 zip(flat(maps).split(UNET_CHUNK), cond.split(UNET_CHUNK))])  # (n, 2, S, S)
-
-        def logits(mlp: nn.Module, channel: int) -> torch.Tensor:  # (B, V, K), 0 where masked
-            out = mlp(weight_maps[:, channel].flatten(1))
-            return out.new_zeros(b * v, out.shape[1]).index_copy(0, idx, out).reshape(b, v, -1)
-
-        logits_b, logits_e = logits(self.mlp_betas, 0), logits(self.mlp_expression, 1)
-        wb, we = normalise_scores(logits_b, mask), normalise_scores(logits_e, mask)
+        wb, we = normalise_scores(logits_betas, mask), normalise_scores(logits_expression, mask)
         return SrnOutput(betas_weights=wb, expression_weights=we, betas=mix_vectors(betas, wb),
                          expression=mix_vectors(expression, we))
+
+    def forward(self, maps: torch.Tensor, task_tokens: torch.Tensor, camera: torch.Tensor, betas: torch.Tensor,
+                expression: torch.Tensor, mask: torch.Tensor) -> SrnOutput:
+        """maps (B, V, 6, S, S); task_tokens (B, V, T, D); camera (B, V, 3); betas (B, V, NB);
+        expression (B, V, NE); mask (B, V) bool."""
+        return self.mix(*self.logits(maps, task_tokens, camera, mask), betas, expression, mask)

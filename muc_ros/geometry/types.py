@@ -17,6 +17,8 @@ NUM_HAND_JOINTS = 15
 MAX_BETAS = 300
 MAX_EXPRESSION = 100
 
+BOX_FIELDS = ("body_box", "left_hand_box", "right_hand_box", "face_box")  # ViewEstimate's, (4,) pixels
+
 # Fixed sizes of SmplxParams' pose fields (the number of float32 values).
 POSE_FIELD_SIZES: Dict[str, int] = {
     "global_orient": 3,
@@ -39,12 +41,19 @@ class InvalidInput(ValueError):
 
 
 def _as_f32(name: str, value, size: Optional[int] = None, where: str = "") -> np.ndarray:
+    """value as a flat float32 array of `size` values (any size when None); finiteness: _require_finite."""
     arr = np.asarray(value, dtype=np.float32).reshape(-1)
     if size is not None and arr.size != size:
         raise InvalidInput(f"{where}{name}: got {arr.size} values, expected {size}", "wrong_length")
-    if not np.isfinite(arr).all():  # the method: np.all's wrapper costs more than the check here
-        raise InvalidInput(f"{where}{name}: contains NaN or Inf", "not_finite")
     return arr
+
+
+def _require_finite(arrays: Dict[str, np.ndarray], where: str = "") -> None:
+    """InvalidInput naming the first of `arrays` (name -> array) holding NaN or Inf. One isfinite pass
+    over all of them: a check per small array costs several times more (validation runs per message)."""
+    if not np.isfinite(np.concatenate([a.reshape(-1) for a in arrays.values()])).all():
+        name = next(n for n, a in arrays.items() if not np.isfinite(a).all())
+        raise InvalidInput(f"{where}{name}: contains NaN or Inf", "not_finite")
 
 
 @dataclass
@@ -72,6 +81,7 @@ class SmplxParams:
         out = {name: _as_f32(name, getattr(self, name), size, where) for name, size in POSE_FIELD_SIZES.items()}
         out["betas"] = _as_f32("betas", self.betas, where=where)
         out["expression"] = _as_f32("expression", self.expression, where=where)
+        _require_finite(out, where)
         if out["betas"].size > MAX_BETAS:
             raise InvalidInput(f"{where}betas: got {out['betas'].size} values, at most {MAX_BETAS}", "wrong_length")
         if out["expression"].size > MAX_EXPRESSION:
@@ -135,26 +145,22 @@ class ViewEstimate:
             arr = np.asarray(getattr(self, name), dtype=np.float32)
             if arr.ndim != 2:
                 raise InvalidInput(f"{where}{name}: got shape {arr.shape}, expected (num_tokens, dim)", "wrong_length")
-            _as_f32(name, arr, where=where)
             tokens[name] = arr
         conf = _as_f32("joint_confidence", self.joint_confidence, where=where)
         if conf.size not in (0, 55):
             raise InvalidInput(f"{where}joint_confidence: got {conf.size} values, expected 0 or 55", "wrong_length")
+        arrays = {**tokens, "joint_confidence": conf,
+                  "camera_estimate": _as_f32("camera_estimate", self.camera_estimate, 3, where),
+                  **{box: _as_f32(box, getattr(self, box), 4, where) for box in BOX_FIELDS}}
+        _require_finite(arrays, where)
         return ViewEstimate(
             stamp_ns=int(self.stamp_ns),
             camera_id=self.camera_id,
             frame_id=self.frame_id,
             params=self.params.validated(where),
-            camera_estimate=_as_f32("camera_estimate", self.camera_estimate, 3, where),
-            task_tokens=tokens["task_tokens"],
-            hand_tokens=tokens["hand_tokens"],
-            body_box=_as_f32("body_box", self.body_box, 4, where),
-            left_hand_box=_as_f32("left_hand_box", self.left_hand_box, 4, where),
-            right_hand_box=_as_f32("right_hand_box", self.right_hand_box, 4, where),
-            face_box=_as_f32("face_box", self.face_box, 4, where),
+            **arrays,
             image_width=int(self.image_width),
             image_height=int(self.image_height),
-            joint_confidence=conf,
             encoder_name=self.encoder_name,
             encoder_version=self.encoder_version,
         )
