@@ -9,6 +9,7 @@ import torch
 from muc_ros.body import load_body_model
 from muc_ros.fusion.model import DEFAULT_CHECKPOINT, CheckpointError, ModelConfig, MucFusion, save_checkpoint
 from muc_ros.fusion.pipeline import FusionPipeline
+from muc_ros.fusion.precision import native_bf16, resolve_precision
 from muc_ros.geometry.types import InvalidInput
 from muc_ros.sim.dataset import generate_samples
 from muc_ros.sim.tokens import token_shapes
@@ -105,6 +106,15 @@ def test_fuse_many_gives_each_set_what_fuse_gives_it_alone(body, checkpoint, mod
     assert pipe.fuse_many([]) == []
 
 
+def test_fuse_prepared_poses_only_the_sets_asked_for(pipe, views):
+    sets = [pipe.prepare(views, "cam0", 1), pipe.prepare(views[:2], "cam1", 2)]
+    posed, unposed = pipe.fuse_prepared(sets, with_vertices=[True, False])
+    assert unposed.vertices is None and unposed.joints is None
+    alone = pipe.fuse(views, "cam0", 1)
+    assert np.allclose(posed.vertices, alone.vertices, atol=1e-5) and np.allclose(posed.joints, alone.joints, atol=1e-5)
+    assert np.allclose(unposed.body.params.betas, pipe.fuse(views[:2], "cam1", 2).body.params.betas, atol=1e-5)
+
+
 def test_average_mode_is_the_plain_mean(body, views):
     pipe = FusionPipeline.create(mode="average", body_model=body)
     out = pipe.fuse(views[:3], "cam0", 1)
@@ -138,3 +148,68 @@ def test_the_shipped_checkpoint_fits_the_simulated_encoder(body):
     pipe = FusionPipeline.create(body_model=body, encoder_token_shapes=token_shapes(), encoder_name="simulated")
     assert pipe.checkpoint_path == DEFAULT_CHECKPOINT
     assert pipe.expected_token_shapes == token_shapes()
+
+
+def test_bfloat16_networks_stay_within_the_stated_tolerance_of_float32(body):
+    """network_precision bfloat16 (emulated where the CPU lacks it: same results, only slower): the fused
+    body within 0.01 rad of pose, 0.05 of betas / expression, 2 mm of vertices, 0.03 of weights."""
+    assert resolve_precision("auto") == ("bfloat16" if native_bf16() else "float32")
+    assert resolve_precision("float32") == "float32"
+    with pytest.raises(ValueError, match="precision: got 'fp8'"):
+        resolve_precision("fp8")
+    sets = [(s.views, "cam0", i) for i, s in enumerate(generate_samples(body, 3, 4, seed=12))]
+    exact, low = (FusionPipeline.create(body_model=body, precision=p) for p in ("float32", "bfloat16"))
+    assert (exact.precision, low.precision) == ("float32", "bfloat16")
+    for a, b in zip(exact.fuse_many(sets), low.fuse_many(sets)):
+        for name, tol in (("body_pose", 0.01), ("left_hand_pose", 0.01), ("jaw_pose", 0.01), ("betas", 0.05),
+                          ("expression", 0.05)):
+            assert np.abs(getattr(a.body.params, name) - getattr(b.body.params, name)).max() <= tol, name
+        for name in ("joint_weights", "betas_weights", "expression_weights"):
+            assert np.abs(getattr(a.body, name) - getattr(b.body, name)).max() <= 0.03, name
+        assert np.abs(a.vertices - b.vertices).max() <= 2e-3
+        assert not np.array_equal(a.body.params.betas, b.body.params.betas)  # bf16 did run
+
+
+def _srn_sets(body):
+    """Sets of 4 views at 30 Hz stamps (ns), different views each."""
+    return [(s.views, "cam0", 1_000_000_000 + k * 33_333_333) for k, s in enumerate(generate_samples(body, 5, 4, seed=8))]
+
+
+def test_srn_rate_mixes_each_set_with_the_last_srn_logits_of_its_cameras(body):
+    every = FusionPipeline.create(body_model=body)
+    reuse = FusionPipeline.create(body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
+    sets = _srn_sets(body)
+    sets[2] = (sets[2][0][1:], "cam1", sets[2][2])  # three of the four cameras
+    out = [reuse.fuse(*s) for s in sets]
+    fresh = [every.fuse(*s) for s in sets]
+    for k in (0, 3):  # 100 ms apart: the SRN runs on these, as on every set without srn_rate
+        assert np.allclose(out[k].body.betas_weights, fresh[k].body.betas_weights, atol=1e-5)
+    w0 = out[0].body.betas_weights
+    assert np.allclose(out[1].body.betas_weights, w0, atol=1e-6)  # same cameras: set 0's weights
+    assert np.allclose(out[2].body.betas_weights, w0[1:] / w0[1:].sum(0), atol=1e-6)  # renormalised over 3
+    betas1 = np.stack([v.params.betas for v in sets[1][0]])
+    assert np.allclose(out[1].body.params.betas, (w0 * betas1).sum(0), atol=1e-5)  # its own views' betas
+    assert not np.allclose(out[1].body.betas_weights, fresh[1].body.betas_weights, atol=1e-3)
+    assert np.allclose(out[4].body.betas_weights, out[3].body.betas_weights, atol=1e-6)
+    # batched, or with the logits no longer cached (fused again): the same fusion
+    batched = FusionPipeline.create(body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
+    prepared = [batched.prepare(*s) for s in sets]
+    assert [p.srn_source is None for p in prepared] == [True, False, False, True, False]
+    late = batched.fuse_prepared(prepared[1:3])  # set 0 was never fused: its SRN runs again, not output
+    assert len(late) == 2 and batched._srn_cache
+    batched._srn_cache.clear()
+    for got, want in zip(late + batched.fuse_prepared(prepared[3:]), out[1:]):
+        assert np.allclose(got.body.betas_weights, want.body.betas_weights, atol=1e-5)
+        assert np.allclose(got.body.params.expression, want.body.params.expression, atol=1e-5)
+
+
+def test_srn_rate_runs_the_srn_for_new_cameras_and_stamps_that_go_back(body):
+    pipe = FusionPipeline.create(body_model=body, srn_rate=10.0)
+    (views, _, t), (views2, _, t2) = _srn_sets(body)[:2]
+    first = pipe.prepare(views[:2], "cam0", t)
+    assert first.srn_source is None
+    assert pipe.prepare(views2[:2], "cam0", t2).srn_source is first
+    assert pipe.prepare(views2, "cam0", t2).srn_source is None  # cam2 and cam3 have no logits yet
+    assert pipe.prepare(views, "cam0", t - 1).srn_source is None  # a stamp before the last SRN set
+    with pytest.raises(ValueError, match="srn_rate: got -1"):
+        FusionPipeline.create(body_model=body, srn_rate=-1)

@@ -45,14 +45,16 @@ class BatchingFakePipeline(FakePipeline):
     def __init__(self, **kw):
         super().__init__(**kw)
         self.batches: List[int] = []
+        self.with_vertices: List[bool] = []
 
     def prepare(self, views, reference_camera_id, stamp_ns):
         if stamp_ns == self.invalid_on_stamp:
             raise InvalidInput("no valid view", "no_valid_view")
         return list(views), reference_camera_id, stamp_ns
 
-    def fuse_prepared(self, sets):
+    def fuse_prepared(self, sets, with_vertices=None):
         self.batches.append(len(sets))
+        self.with_vertices.extend(with_vertices or [True] * len(sets))
         return [self.fuse(*s) for s in sets]
 
 
@@ -271,3 +273,22 @@ def test_batching_needs_a_batching_pipeline():
         make_core(pipeline=BatchingFakePipeline(), batch_size=0)
     with pytest.raises(ValueError, match="fusion_workers: got 2, expected 1, or more with batch_size > 1"):
         make_core(pipeline=BatchingFakePipeline(), fusion_workers=2)
+
+
+@pytest.mark.parametrize("batch", [1, 4])
+def test_the_fused_body_is_posed_only_for_sets_with_a_mesh_or_markers_due(batch):
+    for rates, smoothing in (((15.0, 0.0), False), ((0.0, 10.0), False), ((15.0, 10.0), True), ((0.0, 0.0), False)):
+        pipe = BatchingFakePipeline()
+        core, sink, _, _ = make_core(pipeline=pipe, batch_size=batch, mesh_rate=rates[0], marker_rate=rates[1],
+                                     **{"smoothing.enabled": smoothing})
+        feed_frames(core, 24)
+        core.close()
+        meshed = {m.stamp_ns for m in sink.meshes}
+        assert len(sink.bodies) == len(pipe.with_vertices) == 24
+        if smoothing:  # the smoothed body is re-posed where needed; the pipeline's pose is never used
+            assert not any(pipe.with_vertices) and len(sink.meshes) == 12 and len(sink.marker_bytes) == 8
+        elif rates[1]:
+            assert sum(pipe.with_vertices) == len(sink.marker_bytes) == 8 and not sink.meshes
+        else:
+            assert pipe.with_vertices == [b.stamp_ns in meshed for b in sink.bodies]
+            assert len(meshed) == (12 if rates[0] else 0) and not sink.marker_bytes

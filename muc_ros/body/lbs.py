@@ -106,13 +106,12 @@ def skin(v_posed: torch.Tensor, blended: torch.Tensor, transl: torch.Tensor) -> 
 
     v_posed (B, 3, V) rest-pose vertices with blend shapes, planar (x, y, z rows); blended
     (B, 3, 4, V) per-vertex [R | t] (transform_rows times the (J, V) transposed skinning weights);
-    transl (B, 3) metres. Returns (B, V, 3) contiguous. Planar operands keep every product a
+    transl (B, 3) metres. Returns (B, 3, V) planar, like v_posed. Planar operands keep every product a
     contiguous multiply-add over V.
     """
     out = torch.addcmul(blended[:, :, 3] + transl[..., None], blended[:, :, 0], v_posed[:, None, 0])
     out = torch.addcmul(out, blended[:, :, 1], v_posed[:, None, 1])
-    out = torch.addcmul(out, blended[:, :, 2], v_posed[:, None, 2])
-    return out.transpose(1, 2).contiguous()
+    return torch.addcmul(out, blended[:, :, 2], v_posed[:, None, 2])
 
 
 def landmarks_from_faces(

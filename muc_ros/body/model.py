@@ -47,6 +47,18 @@ class BodyOutput:
     full_pose: torch.Tensor
 
 
+@dataclass
+class _Posed:
+    """The layer's work before the joint set: planar vertices (B, 3, V) m, posed joints before the
+    translation (B, 55, 3) m, local rotations (B, 55, 3, 3), full pose (B, 55, 3) rad, transl (B, 3) m."""
+
+    planar: torch.Tensor
+    joints: torch.Tensor
+    rot: torch.Tensor
+    full_pose: torch.Tensor
+    transl: torch.Tensor
+
+
 def _neck_chain(parents: np.ndarray) -> list:
     chain, j = [], NECK_JOINT
     while j != -1:
@@ -212,6 +224,25 @@ class BodyModel(nn.Module):
         mean hand when flat_hand_mean=False), or (B,num_pca_comps) when use_pca. betas (B,<=NB),
         expression (B,<=NE): unitless. transl (B,3) metres.
         """
+        posed = self._posed(global_orient=global_orient, body_pose=body_pose, left_hand_pose=left_hand_pose,
+                            right_hand_pose=right_hand_pose, jaw_pose=jaw_pose, leye_pose=leye_pose,
+                            reye_pose=reye_pose, betas=betas, expression=expression, transl=transl)
+        vertices = posed.planar.transpose(1, 2).contiguous()
+        skinned_joints = posed.joints + posed.transl[:, None]
+        parts = [skinned_joints, vertices[:, self.vertex_joint_ids],
+                 landmarks_from_faces(vertices, self.lmk_face_vertices, self.lmk_bary)]
+        if self.use_face_contour:
+            parts.append(self._contour_landmarks(vertices, posed.rot))
+        return BodyOutput(vertices=vertices, joints=torch.cat(parts, 1), skinned_joints=skinned_joints,
+                          full_pose=posed.full_pose)
+
+    def vertices_planar(self, **params: Optional[torch.Tensor]) -> torch.Tensor:
+        """Only the vertices, planar: (B, 3, V) metres, rows x, y, z (forward's vertices transposed),
+        without the joints: what the SRN's surface maps read. Takes forward's arguments."""
+        return self._posed(**params).planar
+
+    def _posed(self, global_orient=None, body_pose=None, left_hand_pose=None, right_hand_pose=None, jaw_pose=None,
+               leye_pose=None, reye_pose=None, betas=None, expression=None, transl=None) -> "_Posed":
         poses = dict(global_orient=global_orient, body_pose=body_pose, left_hand_pose=left_hand_pose,
                      right_hand_pose=right_hand_pose, jaw_pose=jaw_pose, leye_pose=leye_pose, reye_pose=reye_pose)
         bsz = self._batch({**poses, "betas": betas, "expression": expression, "transl": transl})
@@ -241,15 +272,8 @@ class BodyModel(nn.Module):
         j_rest = self.j_template + (coeffs @ self.j_shape_dirs).reshape(bsz, NUM_JOINTS, 3)
         posed_joints, skin_r, skin_t = self._tree.transforms(rot, j_rest)
         blended = self._skin(transform_rows(skin_r, skin_t))
-        vertices = skin(v_posed.reshape(bsz, 3, -1), blended.reshape(bsz, 3, 4, -1), trans)
-
-        skinned_joints = posed_joints + trans[:, None]
-        parts = [skinned_joints, vertices[:, self.vertex_joint_ids],
-                 landmarks_from_faces(vertices, self.lmk_face_vertices, self.lmk_bary)]
-        if self.use_face_contour:
-            parts.append(self._contour_landmarks(vertices, rot))
-        return BodyOutput(vertices=vertices, joints=torch.cat(parts, 1), skinned_joints=skinned_joints,
-                          full_pose=full_pose)
+        planar = skin(v_posed.reshape(bsz, 3, -1), blended.reshape(bsz, 3, 4, -1), trans)
+        return _Posed(planar=planar, joints=posed_joints, rot=rot, full_pose=full_pose, transl=trans)
 
     def _contour_landmarks(self, vertices: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
         """The 17 face-contour landmarks, chosen from a table by the head's yaw (whole-degree bins,

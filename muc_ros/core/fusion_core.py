@@ -80,11 +80,18 @@ class FusionSettings:
 
 @dataclass
 class _Completed:
-    """A synchronised set as completed: the set, its stamp (ns), the clock then (ns)."""
+    """A synchronised set as completed: the set, its stamp (ns), the clock then (ns), and whether its
+    mesh and markers are due (the rate limits, decided in set order when the set is checked)."""
 
     synced: SyncedSet
     stamp_ns: int
     clock_ns: int
+    mesh_due: bool = False
+    marker_due: bool = False
+
+    @property
+    def needs_vertices(self) -> bool:
+        return self.mesh_due or self.marker_due
 
 
 def set_stamp_ns(views: Sequence[ViewEstimate], reference_camera: str) -> int:
@@ -212,12 +219,14 @@ class FusionCore:
         if queue:
             sets, prepared = [done for done, _ in queue], [p for _, p in queue]
             if self._workers is None:
-                self._emit_batch(sets, lambda: self.pipeline.fuse_prepared(prepared))
+                wanted = self._with_vertices(sets)
+                self._emit_batch(sets, lambda: self.pipeline.fuse_prepared(prepared, with_vertices=wanted))
             else:
                 size = -(-len(queue) // (self._fusion_workers if wait else 1))
                 for i in range(0, len(queue), size):
-                    part = prepared[i:i + size]
-                    self._running.append((sets[i:i + size], self._workers.submit(self.pipeline.fuse_prepared, part)))
+                    part, done = prepared[i:i + size], sets[i:i + size]
+                    self._running.append((done, self._workers.submit(self.pipeline.fuse_prepared, part,
+                                                                     with_vertices=self._with_vertices(done))))
         while self._running and (wait or len(self._running) >= self._fusion_workers or self._running[0][1].done()):
             sets, future = self._running.popleft()
             self._emit_batch(sets, future.result)
@@ -254,10 +263,14 @@ class FusionCore:
         done = _Completed(synced, set_stamp_ns(views, reference), self._clock_ns)
         t0 = time.perf_counter()
         try:
-            if self.batch_size == 1:
-                out = self.pipeline.fuse(views, reference, done.stamp_ns)
-            else:
+            if hasattr(self.pipeline, "prepare"):
                 prepared = self.pipeline.prepare(views, reference, done.stamp_ns)
+                self._outputs_due(done)
+                if self.batch_size == 1:
+                    out = self.pipeline.fuse_prepared([prepared], with_vertices=self._with_vertices([done]))[0]
+            else:  # a pipeline with fuse() alone (batch_size 1): vertices always come
+                out = self.pipeline.fuse(views, reference, done.stamp_ns)
+                self._outputs_due(done)
         except InvalidInput as exc:
             self.stats.drop(f"fusion_{exc.reason}")
             self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
@@ -269,6 +282,14 @@ class FusionCore:
         if len(self._queue) >= self.batch_size:
             self.flush(wait=False)
 
+    def _outputs_due(self, done: _Completed) -> None:
+        """Decide the set's mesh and markers (rate limits on set stamps, in set order)."""
+        done.mesh_due, done.marker_due = self._due("mesh", done.stamp_ns), self._due("marker", done.stamp_ns)
+
+    def _with_vertices(self, sets: Sequence[_Completed]) -> List[bool]:
+        """Which sets need the pipeline's vertices: mesh or markers due, and no smoothing (which re-poses)."""
+        return [self._smoother is None and done.needs_vertices for done in sets]
+
     def _emit(self, done: _Completed, out: Any, fuse_ms: float) -> None:
         """Smooth one fused set and hand body, mesh and markers (when due) to the sink.
 
@@ -279,7 +300,8 @@ class FusionCore:
         vertices, joints = out.vertices, out.joints
         if self._smoother is not None:
             body = dataclasses.replace(body, params=self._smoother(body.params, stamp))
-            vertices, joints = self.pose_body(body.params)
+            if done.needs_vertices:
+                vertices, joints = self.pose_body(body.params)
         latency_ms = fuse_ms + (time.perf_counter() - t0) * 1e3
         body = dataclasses.replace(body, latency_ms=latency_ms)
         self.stats.latency(latency_ms)
@@ -290,11 +312,11 @@ class FusionCore:
         if self.emit_clock is not None:
             self.emit_clock(done.clock_ns)
         self.sink.fused_body(body)
-        if self._due("mesh", stamp):
+        if done.mesh_due:
             self.sink.mesh(BodyMesh(stamp_ns=stamp, frame_id=body.frame_id,
                                     topology_id=self._topology_id(vertices, out.faces),
                                     vertices=np.asarray(vertices, np.float32), faces=np.asarray(out.faces, np.uint32)))
-        if self._due("marker", stamp):
+        if done.marker_due:
             self.sink.markers(functools.partial(_markers_cdr, vertices, self._mesh_layout(out.faces, len(vertices)),
                                                 joints, body.frame_id, stamp, self.parents))
 

@@ -52,12 +52,13 @@ _SRN_CACHE_SETS = 8
 
 @dataclass
 class FusionOutput:
-    """body: FusedBody; vertices (V, 3) float32 m; joints (J, 3) float32 m; faces (F, 3) int64;
-    masked: camera_id -> reason for each dropped view."""
+    """body: FusedBody; vertices (V, 3) float32 m and joints (J, 3) float32 m of the fused body (None
+    when fuse_prepared was told not to pose it); faces (F, 3) int64; masked: camera_id -> reason for
+    each dropped view."""
 
     body: FusedBody
-    vertices: np.ndarray
-    joints: np.ndarray
+    vertices: Optional[np.ndarray]
+    joints: Optional[np.ndarray]
     faces: np.ndarray
     masked: Dict[str, str] = field(default_factory=dict)
 
@@ -274,12 +275,15 @@ class FusionPipeline:
         has no valid view (use prepare + fuse_prepared to drop such sets one by one)."""
         return self.fuse_prepared([self.prepare(*s) for s in sets])
 
-    def fuse_prepared(self, sets: Sequence[PreparedSet]) -> List[FusionOutput]:
+    def fuse_prepared(self, sets: Sequence[PreparedSet],
+                      with_vertices: Optional[Sequence[bool]] = None) -> List[FusionOutput]:
         """Fuse prepared sets as one batch: views padded to the largest set (masked), one network pass,
         then the body layer BODY_CHUNK bodies at a time. FusedBody.latency_ms: the set's checks plus
-        its share of the batch time."""
+        its share of the batch time. with_vertices: per set, whether to pose the fused body (None:
+        all); FusionOutput.vertices and joints are None for the others (nothing shows the mesh)."""
         if not sets:
             return []
+        posed = [b for b, wanted in enumerate(with_vertices or [True] * len(sets)) if wanted]
         t0 = time.perf_counter()
         with torch.no_grad():
             batch, reuse = self._srn_plan(sets)
@@ -287,9 +291,14 @@ class FusionPipeline:
             if reuse is not None:
                 self._remember_srn(batch, reuse, fused.srn_logits)
             params = [self._fused_params(s.reference, fused, b) for b, s in enumerate(sets)]
-            bodies = [run_body(self.body_model, params[i:i + BODY_CHUNK]) for i in range(0, len(params), BODY_CHUNK)]
-        vertices = torch.cat([o.vertices for o in bodies]).float().numpy()
-        joints = torch.cat([o.joints for o in bodies]).float().numpy()
+            bodies = [run_body(self.body_model, [params[b] for b in posed[i:i + BODY_CHUNK]])
+                      for i in range(0, len(posed), BODY_CHUNK)]
+        vertices: List[Optional[np.ndarray]] = [None] * len(sets)
+        joints: List[Optional[np.ndarray]] = [None] * len(sets)
+        if bodies:
+            for b, v, j in zip(posed, torch.cat([o.vertices for o in bodies]).float().numpy(),
+                               torch.cat([o.joints for o in bodies]).float().numpy()):
+                vertices[b], joints[b] = v, j
         share_ms = (time.perf_counter() - t0) * 1e3 / len(sets)
         outputs = []
         for b, s in enumerate(sets):

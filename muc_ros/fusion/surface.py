@@ -5,7 +5,7 @@ S x S, exactly what muc_ros.body.uv.UVNormalMapper makes from the mesh. For spee
 computed only where the maps read them: at the ~1/3 of the vertices that corner a texel's
 triangle, from the faces around those vertices (area-weighted, as the mapper does), instead of
 for the whole mesh; both sums (faces -> vertex normals, corner normals -> texels) are sparse
-matrix products over a vertex-major (vertices, N * 3) layout. Differentiable with respect to
+matrix products over a vertex-major planar (vertices, 3 N) layout. Differentiable with respect to
 betas and expression (for L_surface).
 """
 
@@ -33,9 +33,10 @@ def _csr(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, shape) -> torch
         return coo.to_sparse_csr()
 
 
-def _unit(x: torch.Tensor) -> torch.Tensor:
-    """x (..., 3) scaled to unit length (zero stays zero)."""
-    return x / x.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+def _unit_planes(x: torch.Tensor, n: int) -> torch.Tensor:
+    """x (R, 3 n): n vectors per row as x, y, z planes, each scaled to unit length (zero stays zero)."""
+    planes = x.view(x.shape[0], 3, n)
+    return (planes / planes.square().sum(1, keepdim=True).sqrt().clamp_min(1e-12)).view(x.shape[0], 3 * n)
 
 
 class SurfaceMaps:
@@ -74,23 +75,31 @@ class SurfaceMaps:
 
     def normals_maps(self, vertices: torch.Tensor) -> torch.Tensor:
         """vertices (N, V, 3) metres -> (N, 6, S, S) body and face UV normal maps."""
-        n, s, fs = vertices.shape[0], self.map_size, self.faces.shape[0]
-        # rows of a contiguous (V, N 3) gathered once per corner: 3x faster than one strided gather
-        by_vertex = vertices.transpose(0, 1).reshape(-1, n * 3).contiguous()
-        a, b, c = (by_vertex.index_select(0, corner).view(fs, n, 3) for corner in self._corners)
-        face_normals = torch.cross(b - a, c - a, dim=-1)  # (Fs, N, 3)
-        vn = _unit((self._vertex_sum @ face_normals.reshape(fs, n * 3)).reshape(-1, n, 3))  # (U, N, 3)
-        val = _unit((self._texel_mix @ vn.reshape(-1, n * 3)).reshape(-1, n, 3))  # (2 S S, N, 3)
-        return val.reshape(len(_MAPS), s * s, n, 3).permute(2, 0, 3, 1).reshape(n, 3 * len(_MAPS), s, s)
+        return self.planar_normals_maps(vertices.transpose(1, 2))
+
+    def planar_normals_maps(self, planar: torch.Tensor) -> torch.Tensor:
+        """planar vertices (N, 3, V) metres (BodyModel.vertices_planar) -> (N, 6, S, S) normal maps.
+
+        Works on rows of x, y, z planes: (vertices, 3 N) gathered once per corner, every cross
+        product and length a contiguous multiply-add over 3 N columns."""
+        n, s = planar.shape[0], self.map_size
+        by_vertex = planar.permute(2, 1, 0).reshape(-1, 3 * n)  # (V, 3 N): x of every body, then y, then z
+        a, b, c = (by_vertex.index_select(0, corner) for corner in self._corners)  # (Fs, 3 N) each
+        (x1, y1, z1), (x2, y2, z2) = (b - a).split(n, 1), (c - a).split(n, 1)
+        face_normals = torch.cat([y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2], 1)  # (Fs, 3 N)
+        vn = _unit_planes(self._vertex_sum @ face_normals, n)  # (U, 3 N)
+        val = _unit_planes(self._texel_mix @ vn, n)  # (2 S S, 3 N)
+        return val.reshape(len(_MAPS), s * s, 3, n).permute(3, 0, 2, 1).reshape(n, 3 * len(_MAPS), s, s)
 
     def __call__(self, pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tensor) -> torch.Tensor:
         """pose (N, 52, 3) rad (fused order), betas (N, NB), expression (N, NE) -> (N, 6, S, S)."""
         chunks = []
         for i in range(0, max(len(pose), 1), BODY_CHUNK):
             p, b, e = pose[i:i + BODY_CHUNK], betas[i:i + BODY_CHUNK], expression[i:i + BODY_CHUNK]
-            out = self.body_model(body_pose=p[:, :21].flatten(1), left_hand_pose=p[:, 21:36].flatten(1),
-                                  right_hand_pose=p[:, 36:51].flatten(1), jaw_pose=p[:, 51], betas=b, expression=e)
-            chunks.append(self.normals_maps(out.vertices))
+            planar = self.body_model.vertices_planar(
+                body_pose=p[:, :21].flatten(1), left_hand_pose=p[:, 21:36].flatten(1),
+                right_hand_pose=p[:, 36:51].flatten(1), jaw_pose=p[:, 51], betas=b, expression=e)
+            chunks.append(self.planar_normals_maps(planar))
         return torch.cat(chunks)
 
     def views(self, pose: torch.Tensor, betas: torch.Tensor, expression: torch.Tensor,
