@@ -7,9 +7,11 @@
 fuse() is fuse_many() of one set. A batch pads every set to its largest view count; the padding is
 masked (weight 0), so each set's result is what it would be alone.
 
-Modes: "average" (plain mean of the views' pose, betas and expression), "jrn" (JRN pose, mean
-betas / expression), "jrn+srn" (JRN pose, SRN betas / expression). Mixing of rotations:
-"axis_angle" (the paper's) or "so3" (chordal L2 mean).
+Modes: the networks "jrn" (JRN pose, mean betas / expression) and "jrn+srn" (JRN pose, SRN betas /
+expression), or a baseline without learning (baselines.py): "average" (plain mean of the views'
+pose, betas and expression), "median" (per-joint chordal L1 median, robust to a gross view),
+"chordal_mean", "confidence", "confidence_median". Mixing of rotations ("average" and the
+networks): "axis_angle" (the paper's) or "so3" (chordal L2 mean).
 
 srn_period_ns (jrn+srn): the SRN (the UV maps of every view and the U-Net, ~85 % of the fusion time)
 runs on a set at most once per period, by set stamps; the sets in between mix their own views'
@@ -39,13 +41,16 @@ import numpy as np
 import torch
 
 from muc_ros.body.body_io import run_body
-from muc_ros.fusion.data import fused_pose_of
-from muc_ros.fusion.mixing import MIXING_MODES, mix_rotations, mix_vectors
+from muc_ros.fusion.baselines import BASELINES, BatchFusion, baseline_fusion, uniform_weights
+from muc_ros.fusion.data import fused_confidence_of, fused_pose_of
+from muc_ros.fusion.mixing import MIXING_MODES, mix_vectors
 from muc_ros.fusion.model import MucFusion, default_checkpoint, load_model
 from muc_ros.fusion.surface import BODY_CHUNK, SurfaceMaps
 from muc_ros.geometry.types import FusedBody, InvalidInput, SmplxParams, ViewEstimate
 
-FUSION_MODES = ("average", "jrn", "jrn+srn")
+NETWORK_MODES = ("jrn", "jrn+srn")
+# The node's fusion_mode choices (geometry.types.FUSION_MODES) and the evaluation baselines.
+PIPELINE_MODES = BASELINES + NETWORK_MODES
 #: SRN logits kept for later sets (by set): the live node needs the last one, 2 replay workers a few
 _SRN_CACHE_SETS = 8
 
@@ -61,21 +66,6 @@ class FusionOutput:
     joints: Optional[np.ndarray]
     faces: np.ndarray
     masked: Dict[str, str] = field(default_factory=dict)
-
-
-@dataclass
-class BatchFusion:
-    """Fused parameters of a batch (tensors): pose (B,52,3) rad, betas (B,NB), expression (B,NE) and
-    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE); with srn_reuse (jrn+srn) the
-    SRN logits of the rows it ran on, betas (R,V,NB) and expression (R,V,NE)."""
-
-    pose: torch.Tensor
-    betas: torch.Tensor
-    expression: torch.Tensor
-    joint_weights: torch.Tensor
-    betas_weights: torch.Tensor
-    expression_weights: torch.Tensor
-    srn_logits: Optional[Tuple[torch.Tensor, torch.Tensor]] = None
 
 
 @dataclass
@@ -110,9 +100,12 @@ class PreparedSet:
         return [v.camera_id for v in self.views]
 
 
-def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:
-    """(B, V, k) equal weights over the valid views of mask (B, V)."""
-    return (mask.float() / mask.sum(1, keepdim=True).clamp_min(1))[..., None].expand(-1, -1, k)
+def check_modes(mode: str, mixing: str) -> None:
+    """ValueError unless mode is one of PIPELINE_MODES and mixing one of MIXING_MODES."""
+    if mode not in PIPELINE_MODES:
+        raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(PIPELINE_MODES)})")
+    if mixing not in MIXING_MODES:
+        raise ValueError(f"unknown mixing '{mixing}' (allowed: {', '.join(MIXING_MODES)})")
 
 
 def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Dict[str, torch.Tensor], mode: str,
@@ -120,15 +113,12 @@ def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Di
     """Fuse stacked views (data keys as in fusion.data: task_tokens, hand_tokens, camera, mask, pose,
     betas, expression). The one code path the live pipeline, training checks and evaluation share.
     srn_reuse (jrn+srn): run the SRN on some rows only and mix every row with the logits it names."""
-    if mode not in FUSION_MODES:
-        raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
+    check_modes(mode, mixing)
+    if mode in BASELINES:
+        return baseline_fusion(mode, data, mixing)
     mask = data["mask"]
-    if mode == "average":
-        jw = uniform_weights(mask, 52)
-        pose = mix_rotations(data["pose"], jw, mixing)
-    else:
-        jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
-        jw, pose = jrn.weights, jrn.pose
+    jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
+    jw, pose = jrn.weights, jrn.pose
     srn_logits = None
     if mode == "jrn+srn" and srn_reuse is None:
         srn = model.srn(maps.views(pose, data["betas"], data["expression"], mask), data["task_tokens"], data["camera"],
@@ -156,10 +146,7 @@ class FusionPipeline:
 
     def __init__(self, model: Optional[MucFusion], body_model, mode: str = "jrn+srn", mixing: str = "axis_angle",
                  checkpoint_path: str = "", srn_period_ns: int = 0, srn_tolerance_ns: int = 0):
-        if mode not in FUSION_MODES:
-            raise ValueError(f"unknown fusion mode '{mode}' (allowed: {', '.join(FUSION_MODES)})")
-        if mixing not in MIXING_MODES:
-            raise ValueError(f"unknown mixing '{mixing}' (allowed: {', '.join(MIXING_MODES)})")
+        check_modes(mode, mixing)  # at construction, not at the first set
         if srn_period_ns < 0 or srn_tolerance_ns < 0:
             raise ValueError(f"srn_period_ns, srn_tolerance_ns: got {srn_period_ns}, {srn_tolerance_ns}, expected >= 0")
         self.model = model
@@ -207,7 +194,7 @@ class FusionPipeline:
             body_model = load_body_model(path=body_model_path)
         checkpoint = checkpoint or default_checkpoint(encoder_name)
         model = None
-        if mode != "average":
+        if mode in NETWORK_MODES:
             model, _ = load_model(checkpoint, encoder_token_shapes, encoder_name)
             model.set_precision(precision)
         return cls(model, body_model, mode, mixing, checkpoint, srn_period_ns=int(1e9 / srn_rate) if srn_rate else 0,
@@ -393,6 +380,7 @@ class FusionPipeline:
             "betas": t(lambda v: v.params.betas),
             "expression": t(lambda v: v.params.expression),
             "camera": t(lambda v: v.camera_estimate),
+            "confidence": t(fused_confidence_of),
         }
         if self.model is not None:
             data["task_tokens"] = t(lambda v: v.task_tokens)
