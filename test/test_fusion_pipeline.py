@@ -230,3 +230,13 @@ def test_srn_rate_runs_the_srn_for_new_cameras_and_stamps_that_go_back(body):
     assert pipe.prepare(views, "cam0", t - 1).srn_source is None  # a stamp before the last SRN set
     with pytest.raises(ValueError, match="srn_rate: got -1"):
         FusionPipeline.create(body_model=body, srn_rate=-1)
+
+
+def test_srn_rate_runs_the_srn_once_per_period_in_a_live_stream(body, monkeypatch):
+    pipe = FusionPipeline.create(body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
+    runs = []
+    logits = pipe.model.srn.logits
+    monkeypatch.setattr(pipe.model.srn, "logits", lambda maps, *a: runs.append(len(maps)) or logits(maps, *a))
+    for s in _srn_sets(body) * 2:  # 10 sets one at a time, as the node fuses them; the stamps restart once
+        pipe.fuse(*s)
+    assert runs == [1, 1, 1, 1]  # sets 0 and 3 of each pass; the others mix cached logits

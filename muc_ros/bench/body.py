@@ -5,13 +5,16 @@ Two files: the embedded model (no pose correctives: our layer skips them, smplx 
 embedded model padded to the official array sizes (dense pose correctives, 300 + 100 shape space),
 where both layers do all the work. The two layers are timed in alternating rounds in the same
 process, so load from other processes hits both alike. smplx is a test-only dependency; without it
-the rows carry no baseline.
+the rows carry no baseline. Each row names the kernels the layer's two constant products measured
+fastest for that batch on this CPU (muc_ros.body.fixed_matmul) and the time of the first call, which
+includes that measurement (and the packing of the matrix where oneDNN won).
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+import time
 from typing import Callable, List, Optional
 
 import numpy as np
@@ -19,6 +22,7 @@ import torch
 
 from muc_ros.body import load_body_model
 from muc_ros.body.embedded import embedded_model_path, write_full_size_model
+from muc_ros.body.fixed_matmul import batch_bucket
 from muc_ros.body.render import render_mesh
 from muc_ros.body.uv import UVNormalMapper
 from muc_ros.eval.timing import BenchRow, time_ms
@@ -52,6 +56,13 @@ def _smplx():
     except ImportError:
         return None
     return smplx
+
+
+def _kernels(model, batch: int) -> str:
+    """'kernels blend onednn, skin mkl': what the layer's two constant products measured fastest here."""
+    kernels = model.product_kernels
+    return (f"kernels blend {kernels['blend'].get(batch_bucket(batch), '?')}, "
+            f"skin {kernels['skin'].get(batch_bucket(12 * batch), '?')}")
 
 
 def _render_row(model, repeats: int) -> BenchRow:
@@ -92,12 +103,16 @@ def run(quick: bool) -> List[BenchRow]:
                 for threads in threads_list + ((2,) if quick and batch == 1 else ()):
                     torch.set_num_threads(threads)
                     with torch.inference_mode():
+                        t0 = time.perf_counter()
+                        ours(**kw)  # the first call at this batch size and thread count picks the kernels
+                        first_ms = (time.perf_counter() - t0) * 1e3
                         mine, base = _alternating(lambda: ours(**kw), ref, rounds, repeats)
                     rows.append(BenchRow(
                         group="body", case=f"forward {label} batch {batch}", value=mine, unit="ms",
                         baseline=base, baseline_name="smplx 0.1.28" if base is not None else "",
                         target=">= 2x at batch 1 and 4" if batch in (1, 4) else "",
-                        note=f"{threads} torch thread{'s' if threads > 1 else ''}; vertices + 127 joints"
+                        note=f"{threads} torch thread{'s' if threads > 1 else ''}; vertices + 127 joints; "
+                             f"{_kernels(ours, batch)}; first call {first_ms:.0f} ms"
                              + ("" if smplx is not None else "; smplx not installed")))
         torch.set_num_threads(1)
         model = load_body_model()

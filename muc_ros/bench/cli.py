@@ -7,6 +7,7 @@ the same run, so the ratios hold even on a noisy machine.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import os
 import platform
@@ -17,6 +18,7 @@ import traceback
 from datetime import datetime, timezone
 from typing import List, Sequence
 
+from muc_ros.bench.machine import cpu_model, cpu_tag, kernel_env, load_note, torch_capability, vector_extensions
 from muc_ros.eval.timing import BenchRow
 
 # area name -> module; the order is the order of the report
@@ -36,27 +38,28 @@ AREAS = {
 def machine_info() -> List[str]:
     import torch
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
+    from muc_ros.fusion.precision import native_bf16
+
+    gpu = "CUDA " + torch.cuda.get_device_name(0) if torch.cuda.is_available() else "none"
     return [
-        f"- CPU: {cpu}, {os.cpu_count()} cores; GPU: {'CUDA ' + torch.cuda.get_device_name(0) if torch.cuda.is_available() else 'none'}",
+        f"- CPU: {cpu_model()}, {os.cpu_count()} cores; GPU: {gpu}",
+        f"- vector extensions: {' '.join(vector_extensions()) or 'unknown'}; torch kernels: {torch_capability()}; "
+        f"native bf16: {'yes' if native_bf16() else 'no'}",
+        f"- kernel overrides: {' '.join(kernel_env()) or 'none'}",
         f"- Python {platform.python_version()}, torch {torch.__version__}, {platform.system()} {platform.release()}",
     ]
 
 
 def format_rows(rows: Sequence[BenchRow]) -> List[str]:
     lines = [
-        "| group | case | value | baseline | ratio | target | note |",
-        "|---|---|---|---|---|---|---|",
+        "| group | case | value | baseline | ratio | target | note | cpu | load |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         base = f"{r.baseline:.3g} {r.unit} ({r.baseline_name})" if r.baseline is not None else ""
         ratio = f"{r.ratio:.2f}x" if r.ratio is not None else ""
-        lines.append(f"| {r.group} | {r.case} | {r.value:.3g} {r.unit} | {base} | {ratio} | {r.target} | {r.note} |")
+        lines.append(f"| {r.group} | {r.case} | {r.value:.3g} {r.unit} | {base} | {ratio} | {r.target} | {r.note} "
+                     f"| {r.cpu} | {r.load} |")
     return lines
 
 
@@ -73,12 +76,15 @@ def run_bench(args: argparse.Namespace) -> int:
     for area in selected:
         print(f"[bench] {area} ...", flush=True)
         t0 = time.perf_counter()
+        load_before = load_note()
         try:
             area_rows = importlib.import_module(AREAS[area]).run(quick=args.quick)
         except Exception as exc:  # one area failing must not lose the others' numbers
             failures.append(f"- {area}: {type(exc).__name__}: {exc}")
             traceback.print_exc()
             continue
+        load = f"{load_before} -> {load_note().split(' / ')[0].removeprefix('load ')}" if load_before else ""
+        area_rows = [dataclasses.replace(r, cpu=cpu_tag(), load=load) for r in area_rows]
         rows.extend(area_rows)
         print("\n".join(format_rows(area_rows)[2:]))
         print(f"[bench] {area} done in {time.perf_counter() - t0:.1f} s", flush=True)
@@ -92,7 +98,9 @@ def run_bench(args: argparse.Namespace) -> int:
         "Machine:",
         *machine_info(),
         "",
-        "Ratios are baseline / value, both measured in this same run (higher is better).",
+        "Ratios are baseline / value, both measured in this same run (higher is better). Each row names the CPU "
+        "it ran on (model; vector extensions; torch's kernel level; kernel overrides) and the 1-minute load "
+        "average before -> after its area.",
         "",
         *format_rows(rows),
     ]

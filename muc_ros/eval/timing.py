@@ -24,6 +24,8 @@ class BenchRow:
     baseline_name: str = ""
     target: str = ""
     note: str = ""
+    cpu: str = ""   # what it ran on (muc_ros.bench.machine.cpu_tag), filled in by `muc-ros bench`
+    load: str = ""  # the machine's load average while it ran, filled in by `muc-ros bench`
 
     @property
     def ratio(self) -> Optional[float]:

@@ -305,8 +305,8 @@ class FusionPipeline:
 
     def _srn_plan(self, sets: Sequence[PreparedSet]) -> Tuple[List[PreparedSet], Optional[SrnReuse]]:
         """The rows to fuse (the sets, then the earlier sets they reuse whose logits are no longer
-        cached: fused again, not output) and the SrnReuse (None: every set runs the SRN itself)."""
-        if all(s.srn_source is None for s in sets):
+        cached: fused again, not output) and the SrnReuse (None: no srn_rate, every set runs the SRN)."""
+        if self.mode != "jrn+srn" or not self.srn_period_ns:
             return list(sets), None
         batch = list(sets)
         row_of = {s.serial: b for b, s in enumerate(batch)}
