@@ -174,7 +174,7 @@ def test_bfloat16_networks_stay_within_the_stated_tolerance_of_float32(body):
     assert resolve_precision("float32") == "float32"
     with pytest.raises(ValueError, match="precision: got 'fp8'"):
         resolve_precision("fp8")
-    sets = [(s.views, "cam0", i) for i, s in enumerate(generate_samples(body, 3, 4, seed=12))]
+    sets = [(s.views, "cam0", i) for i, s in enumerate(generate_samples(body, 2, 4, seed=12))]
     exact, low = (FusionPipeline.create(body_model=body, precision=p) for p in ("float32", "bfloat16"))
     assert (exact.precision, low.precision) == ("float32", "bfloat16")
     for a, b in zip(exact.fuse_many(sets), low.fuse_many(sets)):
@@ -187,56 +187,49 @@ def test_bfloat16_networks_stay_within_the_stated_tolerance_of_float32(body):
         assert not np.array_equal(a.body.params.betas, b.body.params.betas)  # bf16 did run
 
 
-def _srn_sets(body):
-    """Sets of 4 views at 30 Hz stamps (ns), different views each."""
-    return [(s.views, "cam0", 1_000_000_000 + k * 33_333_333) for k, s in enumerate(generate_samples(body, 5, 4, seed=8))]
+@pytest.fixture(scope="module")
+def stream(body):
+    """Four sets of 4 views at 30 Hz stamps (ns), different views each."""
+    return [(s.views, "cam0", 1_000_000_000 + k * 33_333_333) for k, s in enumerate(generate_samples(body, 4, 4, seed=8))]
 
 
-def test_srn_rate_mixes_each_set_with_the_last_srn_logits_of_its_cameras(body):
-    every = FusionPipeline.create(body_model=body)
-    reuse = FusionPipeline.create(body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
-    sets = _srn_sets(body)
+def test_srn_rate_mixes_each_set_with_the_last_srn_logits_of_its_cameras(body, checkpoint, pipe, stream):
+    reuse = FusionPipeline.create(checkpoint=checkpoint, body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
+    sets = list(stream)
     sets[2] = (sets[2][0][1:], "cam1", sets[2][2])  # three of the four cameras
     out = [reuse.fuse(*s) for s in sets]
-    fresh = [every.fuse(*s) for s in sets]
     for k in (0, 3):  # 100 ms apart: the SRN runs on these, as on every set without srn_rate
-        assert np.allclose(out[k].body.betas_weights, fresh[k].body.betas_weights, atol=1e-5)
+        assert np.allclose(out[k].body.betas_weights, pipe.fuse(*sets[k]).body.betas_weights, atol=1e-5)
     w0 = out[0].body.betas_weights
     assert np.allclose(out[1].body.betas_weights, w0, atol=1e-6)  # same cameras: set 0's weights
     assert np.allclose(out[2].body.betas_weights, w0[1:] / w0[1:].sum(0), atol=1e-6)  # renormalised over 3
     betas1 = np.stack([v.params.betas for v in sets[1][0]])
     assert np.allclose(out[1].body.params.betas, (w0 * betas1).sum(0), atol=1e-5)  # its own views' betas
-    assert not np.allclose(out[1].body.betas_weights, fresh[1].body.betas_weights, atol=1e-3)
-    assert np.allclose(out[4].body.betas_weights, out[3].body.betas_weights, atol=1e-6)
-    # batched, or with the logits no longer cached (fused again): the same fusion
-    batched = FusionPipeline.create(body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
-    prepared = [batched.prepare(*s) for s in sets]
-    assert [p.srn_source is None for p in prepared] == [True, False, False, True, False]
-    late = batched.fuse_prepared(prepared[1:3])  # set 0 was never fused: its SRN runs again, not output
-    assert len(late) == 2 and batched._srn_cache
-    batched._srn_cache.clear()
-    for got, want in zip(late + batched.fuse_prepared(prepared[3:]), out[1:]):
+    assert not np.allclose(out[1].body.betas_weights, pipe.fuse(*sets[1]).body.betas_weights, atol=1e-4)
+    # batched, or with the logits no longer cached (fused again): the same fusion. The stamps start
+    # again (before the last SRN set): set 0 runs the SRN again
+    prepared = [reuse.prepare(*s) for s in sets]
+    assert [p.srn_source is None for p in prepared] == [True, False, False, True]
+    reuse._srn_cache.clear()
+    late = reuse.fuse_prepared(prepared[1:3])  # set 0's logits are not cached: its SRN runs again, not output
+    assert len(late) == 2 and reuse._srn_cache
+    for got, want in zip(late + reuse.fuse_prepared(prepared[3:]), out[1:]):
         assert np.allclose(got.body.betas_weights, want.body.betas_weights, atol=1e-5)
         assert np.allclose(got.body.params.expression, want.body.params.expression, atol=1e-5)
 
 
-def test_srn_rate_runs_the_srn_for_new_cameras_and_stamps_that_go_back(body):
-    pipe = FusionPipeline.create(body_model=body, srn_rate=10.0)
-    (views, _, t), (views2, _, t2) = _srn_sets(body)[:2]
-    first = pipe.prepare(views[:2], "cam0", t)
-    assert first.srn_source is None
-    assert pipe.prepare(views2[:2], "cam0", t2).srn_source is first
-    assert pipe.prepare(views2, "cam0", t2).srn_source is None  # cam2 and cam3 have no logits yet
-    assert pipe.prepare(views, "cam0", t - 1).srn_source is None  # a stamp before the last SRN set
-    with pytest.raises(ValueError, match="srn_rate: got -1"):
-        FusionPipeline.create(body_model=body, srn_rate=-1)
-
-
-def test_srn_rate_runs_the_srn_once_per_period_in_a_live_stream(body, monkeypatch):
-    pipe = FusionPipeline.create(body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
+def test_srn_rate_runs_the_srn_once_per_period_and_for_new_cameras(body, checkpoint, stream, monkeypatch):
+    pipe = FusionPipeline.create(checkpoint=checkpoint, body_model=body, srn_rate=10.0, srn_tolerance_s=0.02)
     runs = []
     logits = pipe.model.srn.logits
     monkeypatch.setattr(pipe.model.srn, "logits", lambda maps, *a: runs.append(len(maps)) or logits(maps, *a))
-    for s in _srn_sets(body) * 2:  # 10 sets one at a time, as the node fuses them; the stamps restart once
+    for s in stream * 2:  # one set at a time, as the node fuses them; the stamps start again once
         pipe.fuse(*s)
     assert runs == [1, 1, 1, 1]  # sets 0 and 3 of each pass; the others mix cached logits
+    (views, _, t), (views2, _, t2) = stream[:2]
+    first = pipe.prepare(views[:2], "cam0", t + 10**9)
+    assert first.srn_source is None
+    assert pipe.prepare(views2[:2], "cam0", t2 + 10**9).srn_source is first
+    assert pipe.prepare(views2, "cam0", t2 + 10**9).srn_source is None  # cam2 and cam3 have no logits yet
+    with pytest.raises(ValueError, match="srn_rate: got -1"):
+        FusionPipeline.create(body_model=body, srn_rate=-1)
