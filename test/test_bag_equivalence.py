@@ -34,8 +34,10 @@ def params(tmp_path) -> dict:
     torch.manual_seed(0)
     checkpoint = tmp_path / "fusion.pt"
     save_checkpoint(str(checkpoint), MucFusion(ModelConfig()), {"note": "equivalence test"}, "done", 0)
+    # float32 networks: bf16 (network_precision auto, on CPUs with AMX) rounds per batch, and replay
+    # batches sets where the node fuses them one at a time
     return {"fusion_mode": "jrn+srn", "fusion_checkpoint": str(checkpoint), "max_wait": 1.0, "qos.depth": 100,
-            "view_topics": [f"{c}/view_estimate" for c in CAMERAS]}
+            "view_topics": [f"{c}/view_estimate" for c in CAMERAS], "network_precision": "float32"}
 
 
 def _ros_args(params: dict) -> list:

@@ -159,10 +159,13 @@ def test_silent_camera_gives_partial_sets(tmp_path, views_bag, pipeline):
         replay_bag(gapped, tmp_path / "bad", pipeline=pipeline, params={"min_views": 0})
 
 
-def test_batched_replay_writes_what_one_set_at_a_time_writes(tmp_path, views_bag, body_model):
+@pytest.mark.parametrize("srn_rate", [0.0, 4.0])
+def test_batched_replay_writes_what_one_set_at_a_time_writes(tmp_path, views_bag, body_model, srn_rate):
+    """srn_rate 4 Hz (sets at 10 Hz): the SRN runs on sets 0 and 3, the others reuse its logits, batched
+    or not (sets 4 and 5 in a later batch than their source)."""
     from muc_ros.fusion.pipeline import FusionPipeline
 
-    srn = FusionPipeline.create(body_model=body_model)  # jrn+srn: padding reaches the SRN
+    srn = FusionPipeline.create(body_model=body_model, srn_rate=srn_rate)  # jrn+srn: padding reaches the SRN
     gapped = _gapped(views_bag, tmp_path / "gapped.mcap")
     runs = {}
     for batch in (1, 4):  # batches of 3, 3, 3, 2 views (padded to 3) and 2, 2
@@ -179,6 +182,9 @@ def test_batched_replay_writes_what_one_set_at_a_time_writes(tmp_path, views_bag
             np.testing.assert_allclose(getattr(b.params, name), getattr(a.params, name), atol=1e-5)
         np.testing.assert_allclose(b.betas_weights, a.betas_weights, atol=1e-5)
     assert [len(b.camera_ids) for b in many.bodies] == [3, 3, 3, 2, 2, 2]
+    reused = [np.allclose(b.betas_weights, one.bodies[k].betas_weights[:len(b.camera_ids)], atol=1e-6)
+              for b, k in zip(one.bodies[1:], (0, 0, 2, 3, 3))]
+    assert reused == ([True, True, False, True, True] if srn_rate else [False] * 5)
 
 
 def test_bad_views_are_dropped_and_counted(tmp_path, views_bag, pipeline):

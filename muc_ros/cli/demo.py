@@ -143,7 +143,7 @@ def run_demo(args: argparse.Namespace) -> int:
                       image_size=(480, 360), overwrite=True, progress=bar.update)
 
     print(f"[2/3] fusing the views offline ({args.mode}) -> {fused_bag}")
-    pipeline = FusionPipeline.create(mode=args.mode)
+    pipeline = FusionPipeline.create(mode=args.mode, precision="auto")  # as the node (network_precision)
     with tqdm(unit="msg", desc="replay") as bar:
         def progress(n: int, total: int) -> None:
             bar.total = total
