@@ -38,8 +38,8 @@ def _input_bag(path) -> None:
                 w.write_msg(f"/{cam}/view_estimate", v.stamp_ns, C.view_to_msg(v))
 
 
-def _record_and_play(env, bag, out, play_args, timeout_s=40):
-    recorder = subprocess.Popen(CLI + ["record", "-a", "-o", str(out), "--quiet"], env=env,
+def _record_and_play(env, bag, out, play_args, timeout_s=40, record_args=("-a", "--quiet")):
+    recorder = subprocess.Popen(CLI + ["record", *record_args, "-o", str(out)], env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         player = subprocess.run(CLI + ["play", str(bag), "--quiet", "--wait-for-subscribers", "15"] + play_args,
@@ -64,7 +64,7 @@ def _by_topic(path):
 
 def test_play_into_record_keeps_bytes_timing_and_qos(tmp_path, ros_domain_env):
     _input_bag(tmp_path / "in.mcap")
-    _record_and_play(ros_domain_env, tmp_path / "in.mcap", tmp_path / "rec", ["--clock"])
+    _record_and_play(ros_domain_env, tmp_path / "in.mcap", tmp_path / "rec", ["--clock-topics-all"])
     played, _ = _by_topic(tmp_path / "in.mcap")
     recorded, topics = _by_topic(tmp_path / "rec")
     assert set(recorded) == {"/cam0/view_estimate", "/cam1/view_estimate", "/clock"}

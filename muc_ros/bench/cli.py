@@ -16,10 +16,12 @@ import sys
 import time
 import traceback
 from datetime import datetime, timezone
-from typing import List, Sequence
+from typing import TYPE_CHECKING, List, Sequence
 
 from muc_ros.bench.machine import cpu_model, cpu_tag, kernel_env, load_note, torch_capability, vector_extensions
-from muc_ros.eval.timing import BenchRow
+
+if TYPE_CHECKING:  # numpy stays out of `muc-ros --help`
+    from muc_ros.eval.timing import BenchRow
 
 # area name -> module; the order is the order of the report
 AREAS = {
