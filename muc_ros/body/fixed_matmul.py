@@ -2,20 +2,22 @@
 fastest on this CPU at this batch size, chosen by measurement at first use.
 
 Which kernel streams a wide matrix fastest at small batches depends on the CPU and its libraries:
-(4 x 506) @ (506 x 31,425) float32, the SMPL-X blend shapes with pose correctives, runs ~2.5x faster
-on an AMD EPYC (AVX2) through oneDNN with the matrix prepacked once than through MKL's sgemm, while on
-an Intel Xeon (AVX-512) MKL streams it well and the packed product lost most of the body layer's lead.
+(4 x 506) @ (506 x 31,425) float32, the SMPL-X blend shapes with pose correctives, runs ~1.7x faster
+on the AMD EPYC (AVX2) of the development machine through oneDNN with the matrix prepacked than
+through MKL's sgemm, about as fast at batch 1, and MKL is ~4x faster for the embedded model's 20-row
+blend matrix; on an Intel Xeon (AVX-512) the always-oneDNN layer lost most of its lead over smplx.
 So a FixedProduct keeps the matrix dense (any device and dtype, and gradients) and, on CPU float32,
 times the candidates the first time it meets a batch size (sizes bucketed by powers of two):
 
     "onednn"  oneDNN's linear with a prepacked copy of the matrix (a second copy in memory)
     "mkl"     torch.addmm on the dense matrix (MKL in the torch wheels): the matrix is kept once
 
-A few interleaved rounds of each, the fastest wins (the one-copy kernel on a near tie), ~10-30 ms for
-the full-size blend matrix. The choice is cached per process by (matrix shape, batch bucket, torch
-threads), so every model of the same size shares it; the packed copy is held only while some batch
-size uses it. Both kernels give float32 sums of the same products (they differ at rounding: pin one
-with MUC_ROS_BODY_KERNEL=onednn|mkl for bit-identical results across processes).
+One warm-up call and three interleaved rounds of each, the best round counts; the fastest wins (the
+one-copy kernel unless the packed one is 5 % faster). The choice is cached per process by (matrix
+shape, batch bucket, torch threads), so every model of the same size shares it; the packed copy is
+held only while some batch size uses it. Both kernels give float32 sums of the same products (they
+differ at rounding: pin one with MUC_ROS_BODY_KERNEL=onednn|mkl for bit-identical results across
+processes).
 """
 
 from __future__ import annotations

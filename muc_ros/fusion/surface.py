@@ -20,8 +20,8 @@ import torch
 from muc_ros.body.uv import UVNormalMapper
 
 _MAPS = ("body", "face")
-#: bodies per body-layer call: its intermediates stay in cache (per body ~2x faster than 128 at once)
-BODY_CHUNK = 8
+#: bodies per body-layer call: 16 maps 64 views ~12 % faster per view than 8 or 32 (planar path, 1 thread)
+BODY_CHUNK = 16
 
 
 def _csr(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, shape) -> torch.Tensor:
