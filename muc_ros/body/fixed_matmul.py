@@ -12,7 +12,7 @@ times the candidates the first time it meets a batch size (sizes bucketed by pow
     "onednn"  oneDNN's linear with a prepacked copy of the matrix (a second copy in memory)
     "mkl"     torch.addmm on the dense matrix (MKL in the torch wheels): the matrix is kept once
 
-One warm-up call and three interleaved rounds of each, the best round counts; the fastest wins (the
+One warm-up call and five interleaved rounds of each, the best round counts; the fastest wins (the
 one-copy kernel unless the packed one is 5 % faster). The choice is cached per process by (matrix
 shape, batch bucket, torch threads), so every model of the same size shares it; the packed copy is
 held only while some batch size uses it. Both kernels give float32 sums of the same products (they
@@ -35,7 +35,7 @@ KERNELS = ("onednn", "mkl")
 #: environment variable that pins the kernel ('auto' or unset: measure)
 KERNEL_ENV = "MUC_ROS_BODY_KERNEL"
 #: timed rounds per candidate (after one warm-up call each); the best round counts
-_ROUNDS = 3
+_ROUNDS = 5
 #: the packed kernel must be this much faster to be worth its second copy of the matrix
 _PACKED_MARGIN = 0.95
 
