@@ -16,7 +16,8 @@ import time
 from pathlib import Path
 from typing import Dict, List
 
-from muc_ros.cli.options import add_threads_option, set_threads
+from muc_ros.cli.options import add_threads_option, set_threads, spec_option
+from muc_ros.core.params import FUSION_PARAMS
 from muc_ros.geometry.types import FUSION_MODES
 
 VIEW_TYPE = "muc_msgs/msg/ViewEstimate"
@@ -85,6 +86,7 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
                   errors: Dict[str, Dict[str, float]]) -> Path:
     """Contact sheet of the middle fused frame (see muc_ros.eval.contact_sheet)."""
     from muc_ros.bag import convert as C
+    from muc_ros.bag.images import image_from_msg
     from muc_ros.bag.io import BagReader
     from muc_ros.eval.contact_sheet import CameraPanel, write_contact_sheet
 
@@ -106,7 +108,7 @@ def contact_sheet(recording: Path, fused_bag: Path, out_png: Path, body_model,
             elif C.stamp_to_ns(msg.header.stamp) != body.stamp_ns:
                 continue
             elif message.msgtype == "sensor_msgs/msg/Image":
-                images[camera] = C.image_from_msg(msg)
+                images[camera] = image_from_msg(msg)
             elif message.msgtype == VIEW_TYPE:
                 estimates[camera] = C.view_from_msg(msg)
             else:
@@ -186,7 +188,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seconds", type=float, default=4.0, help="length of the recording (default: %(default)s)")
     p.add_argument("--fps", type=float, default=15.0, help="camera rate, Hz (default: %(default)s)")
     p.add_argument("--seed", type=int, default=3, help="scene seed (default: %(default)s)")
-    p.add_argument("--mode", default="jrn+srn", choices=FUSION_MODES,
-                   help="fusion mode (default: %(default)s)")
+    p.add_argument("--mode", default="jrn+srn", type=spec_option(FUSION_PARAMS, "fusion_mode"),
+                   metavar="{" + ",".join(FUSION_MODES) + "}",
+                   help="fusion mode, as the fusion node's fusion_mode parameter (default: %(default)s)")
     add_threads_option(p)
     p.set_defaults(func=run_demo)
