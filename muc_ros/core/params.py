@@ -162,6 +162,7 @@ QOS_RELIABILITY = ("reliable", "best_effort")
 MAX_SECONDS = 3600.0
 MAX_RATE_HZ = 1000.0
 MAX_COUNT = 100_000
+NETWORK_PRECISIONS = ("auto", "float32", "bfloat16")  # muc_ros.fusion.precision.PRECISIONS
 
 
 def qos_specs(prefix: str, what: str, reliability: str = "reliable") -> Tuple[ParamSpec, ...]:
@@ -241,6 +242,12 @@ FUSION_PARAMS: Tuple[ParamSpec, ...] = (
     ParamSpec("fusion_checkpoint", "", "fusion network checkpoint ('' = the one shipped for `encoder`)"),
     ParamSpec("body_model_path", "", "SMPL-X model file (.npz) ('' = the embedded default body model)"),
     ParamSpec("fusion_mode", "jrn+srn", "how views are fused", choices=FUSION_MODES, live=True),
+    ParamSpec("srn_rate", 0.0, "jrn+srn: most SRN passes (UV maps + U-Net: betas and expression weights) per second "
+              "of set stamps; the sets between mix their own betas and expression with each camera's last SRN "
+              "logits (0 = every set)", low=0.0, high=MAX_RATE_HZ, unit="Hz"),
+    ParamSpec("network_precision", "auto", "precision of the JRN and SRN products: bfloat16 runs them on the "
+              "CPU's bf16 units (AMX, AVX-512 BF16) through oneDNN, within a stated tolerance of float32; auto = "
+              "bfloat16 only where the CPU has native bf16", choices=NETWORK_PRECISIONS),
     ParamSpec("device", "cpu", "torch device of the fusion network", check=_device,
               allowed="cpu, cuda or cuda:<index>"),
     ParamSpec("mesh_rate", 15.0, "most BodyMesh messages per second on 'mesh' (0 = off)", low=0.0,
