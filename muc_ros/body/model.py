@@ -4,8 +4,9 @@ Same model and output order as the smplx library (joints: 55 skinned, 21 read of
 landmarks, then optionally 17 face-contour landmarks), written for speed: joints come straight from
 the betas through a precomputed regressor; shape, expression and pose blend shapes are one product
 with one constant matrix (pose correctives skipped when the file has none), kept in planar (x, y, z)
-vertex order so skinning is contiguous multiply-adds; constant matrices go through oneDNN prepacked
-on CPU float32 (see fixed_matmul); the kinematic chain runs one batched step per tree level.
+vertex order so skinning is contiguous multiply-adds; products with the constant matrices run on the
+kernel measured fastest for the CPU and batch size (see fixed_matmul); the kinematic chain runs one
+batched step per tree level.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from muc_ros.body.fixed_matmul import fixed_product, pack
+from muc_ros.body.fixed_matmul import FixedProduct
 from muc_ros.body.lbs import KinematicTree, landmarks_from_faces, skin, transform_rows
 from muc_ros.geometry.rotations import axis_angle_to_matrix
 from muc_ros.body.model_file import (
@@ -45,6 +46,18 @@ class BodyOutput:
     joints: torch.Tensor
     skinned_joints: torch.Tensor
     full_pose: torch.Tensor
+
+
+@dataclass
+class _Posed:
+    """The layer's work before the joint set: planar vertices (B, 3, V) m, posed joints before the
+    translation (B, 55, 3) m, local rotations (B, 55, 3, 3), full pose (B, 55, 3) rad, transl (B, 3) m."""
+
+    planar: torch.Tensor
+    joints: torch.Tensor
+    rot: torch.Tensor
+    full_pose: torch.Tensor
+    transl: torch.Tensor
 
 
 def _neck_chain(parents: np.ndarray) -> list:
@@ -117,12 +130,17 @@ class BodyModel(nn.Module):
         self._pack()
 
     def _pack(self) -> None:
-        """oneDNN copies of the constant matrices for the current device and dtype (None: plain matmul)."""
-        self._packed_blend = pack(self.blend_dirs)
-        self._packed_skin = pack(self.lbs_weights.T)
+        """The products with the constant matrices, for the current device and dtype."""
+        self._blend = FixedProduct(self.blend_dirs, self.rest_planar)
+        self._skin = FixedProduct(self.lbs_weights.T)
+
+    @property
+    def product_kernels(self) -> Dict[str, Dict[int, str]]:
+        """The kernel each constant product runs on per batch bucket so far: {'blend': {1: 'onednn'}, 'skin': ...}."""
+        return {"blend": self._blend.kernels, "skin": self._skin.kernels}
 
     def __getstate__(self) -> dict:  # copy.deepcopy, pickle: packed copies have no storage to copy
-        return {**super().__getstate__(), "_packed_blend": None, "_packed_skin": None}
+        return {**super().__getstate__(), "_blend": None, "_skin": None}
 
     def __setstate__(self, state: dict) -> None:
         super().__setstate__(state)
@@ -207,6 +225,25 @@ class BodyModel(nn.Module):
         mean hand when flat_hand_mean=False), or (B,num_pca_comps) when use_pca. betas (B,<=NB),
         expression (B,<=NE): unitless. transl (B,3) metres.
         """
+        posed = self._posed(global_orient=global_orient, body_pose=body_pose, left_hand_pose=left_hand_pose,
+                            right_hand_pose=right_hand_pose, jaw_pose=jaw_pose, leye_pose=leye_pose,
+                            reye_pose=reye_pose, betas=betas, expression=expression, transl=transl)
+        vertices = posed.planar.transpose(1, 2).contiguous()
+        skinned_joints = posed.joints + posed.transl[:, None]
+        parts = [skinned_joints, vertices[:, self.vertex_joint_ids],
+                 landmarks_from_faces(vertices, self.lmk_face_vertices, self.lmk_bary)]
+        if self.use_face_contour:
+            parts.append(self._contour_landmarks(vertices, posed.rot))
+        return BodyOutput(vertices=vertices, joints=torch.cat(parts, 1), skinned_joints=skinned_joints,
+                          full_pose=posed.full_pose)
+
+    def vertices_planar(self, **params: Optional[torch.Tensor]) -> torch.Tensor:
+        """Only the vertices, planar: (B, 3, V) metres, rows x, y, z (forward's vertices transposed),
+        without the joints: what the SRN's surface maps read. Takes forward's arguments."""
+        return self._posed(**params).planar
+
+    def _posed(self, global_orient=None, body_pose=None, left_hand_pose=None, right_hand_pose=None, jaw_pose=None,
+               leye_pose=None, reye_pose=None, betas=None, expression=None, transl=None) -> "_Posed":
         poses = dict(global_orient=global_orient, body_pose=body_pose, left_hand_pose=left_hand_pose,
                      right_hand_pose=right_hand_pose, jaw_pose=jaw_pose, leye_pose=leye_pose, reye_pose=reye_pose)
         bsz = self._batch({**poses, "betas": betas, "expression": expression, "transl": transl})
@@ -232,19 +269,12 @@ class BodyModel(nn.Module):
         if self.has_posedirs:  # pose-corrective inputs: R - I of every non-root joint
             eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
             blend_in = torch.cat([coeffs, (rot[:, 1:] - eye).reshape(bsz, -1)], 1)
-        v_posed = fixed_product(blend_in, self.blend_dirs, self._packed_blend, self.rest_planar)  # (B, 3V)
+        v_posed = self._blend(blend_in)  # (B, 3V)
         j_rest = self.j_template + (coeffs @ self.j_shape_dirs).reshape(bsz, NUM_JOINTS, 3)
         posed_joints, skin_r, skin_t = self._tree.transforms(rot, j_rest)
-        blended = fixed_product(transform_rows(skin_r, skin_t), self.lbs_weights.T, self._packed_skin)
-        vertices = skin(v_posed.reshape(bsz, 3, -1), blended.reshape(bsz, 3, 4, -1), trans)
-
-        skinned_joints = posed_joints + trans[:, None]
-        parts = [skinned_joints, vertices[:, self.vertex_joint_ids],
-                 landmarks_from_faces(vertices, self.lmk_face_vertices, self.lmk_bary)]
-        if self.use_face_contour:
-            parts.append(self._contour_landmarks(vertices, rot))
-        return BodyOutput(vertices=vertices, joints=torch.cat(parts, 1), skinned_joints=skinned_joints,
-                          full_pose=full_pose)
+        blended = self._skin(transform_rows(skin_r, skin_t))
+        planar = skin(v_posed.reshape(bsz, 3, -1), blended.reshape(bsz, 3, 4, -1), trans)
+        return _Posed(planar=planar, joints=posed_joints, rot=rot, full_pose=full_pose, transl=trans)
 
     def _contour_landmarks(self, vertices: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
         """The 17 face-contour landmarks, chosen from a table by the head's yaw (whole-degree bins,

@@ -89,13 +89,20 @@ class FusionSettings:
 @dataclass
 class _Completed:
     """A synchronised set as completed: the set, its stamp (ns), the clock then (ns), the reference
-    camera then, and when (time.perf_counter(), s: FusedBody.latency_ms counts from here)."""
+    camera then, when (time.perf_counter(), s: FusedBody.latency_ms counts from here), and whether its
+    mesh and markers are due (the rate limits, decided in set order when the set is checked)."""
 
     synced: SyncedSet
     stamp_ns: int
     clock_ns: int
     reference: str
     completed_s: float
+    mesh_due: bool = False
+    marker_due: bool = False
+
+    @property
+    def needs_vertices(self) -> bool:
+        return self.mesh_due or self.marker_due
 
 
 def set_stamp_ns(views: Sequence[ViewEstimate], reference_camera: str) -> int:
@@ -372,12 +379,14 @@ class FusionCore:
         if queue:
             sets, prepared = [done for done, _ in queue], [p for _, p in queue]
             if self._workers is None:
-                self._emit_batch(sets, lambda: self.pipeline.fuse_prepared(prepared))
+                wanted = self._with_vertices(sets)
+                self._emit_batch(sets, lambda: self.pipeline.fuse_prepared(prepared, with_vertices=wanted))
             else:
                 size = -(-len(queue) // (self._fusion_workers if wait else 1))
                 for i in range(0, len(queue), size):
-                    part = prepared[i:i + size]
-                    self._running.append((sets[i:i + size], self._workers.submit(self.pipeline.fuse_prepared, part)))
+                    part, done = prepared[i:i + size], sets[i:i + size]
+                    self._running.append((done, self._workers.submit(self.pipeline.fuse_prepared, part,
+                                                                     with_vertices=self._with_vertices(done))))
         while self._running and (wait or len(self._running) >= self._fusion_workers or self._running[0][1].done()):
             sets, future = self._running.popleft()
             self._emit_batch(sets, future.result)
@@ -429,13 +438,21 @@ class FusionCore:
             except InvalidInput as exc:
                 self._not_fused(done, exc)
                 return
+            self._outputs_due(done)
             self._queue.append((done, prepared))
             if len(self._queue) >= self.batch_size:
                 self.flush(wait=False)
 
     def _fuse_one(self, done: _Completed) -> None:
+        views = list(done.synced.items.values())
         try:
-            out = self.pipeline.fuse(list(done.synced.items.values()), done.reference, done.stamp_ns)
+            if hasattr(self.pipeline, "prepare"):
+                prepared = self.pipeline.prepare(views, done.reference, done.stamp_ns)
+                self._outputs_due(done)
+                out = self.pipeline.fuse_prepared([prepared], with_vertices=self._with_vertices([done]))[0]
+            else:  # a pipeline with fuse() alone: vertices always come
+                out = self.pipeline.fuse(views, done.reference, done.stamp_ns)
+                self._outputs_due(done)
         except InvalidInput as exc:
             self._not_fused(done, exc)
             return
@@ -458,6 +475,14 @@ class FusionCore:
         self.stats.drop(f"fusion_{exc.reason}")
         self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
 
+    def _outputs_due(self, done: _Completed) -> None:
+        """Decide the set's mesh and markers (rate limits on set stamps, in set order)."""
+        done.mesh_due, done.marker_due = self._due("mesh", done.stamp_ns), self._due("marker", done.stamp_ns)
+
+    def _with_vertices(self, sets: Sequence[_Completed]) -> List[bool]:
+        """Which sets need the pipeline's vertices: mesh or markers due, and no smoothing (which re-poses)."""
+        return [self._smoother is None and done.needs_vertices for done in sets]
+
     def _emit(self, done: _Completed, out: Any, fuse_ms: float) -> None:
         """Smooth one fused set and hand body, mesh and markers (when due) to the sink.
 
@@ -469,7 +494,8 @@ class FusionCore:
         vertices, joints = out.vertices, out.joints
         if self._smoother is not None:
             body = dataclasses.replace(body, params=self._smoother(body.params, stamp))
-            vertices, joints = self.pose_body(body.params)
+            if done.needs_vertices:
+                vertices, joints = self.pose_body(body.params)
         latency_ms = fuse_ms + (time.perf_counter() - t0) * 1e3
         body = dataclasses.replace(body, latency_ms=latency_ms)
         self.stats.latency(latency_ms)
@@ -480,11 +506,11 @@ class FusionCore:
         if self.emit_clock is not None:
             self.emit_clock(done.clock_ns)
         self.sink.fused_body(body)
-        if self._due("mesh", stamp):
+        if done.mesh_due:
             self.sink.mesh(BodyMesh(stamp_ns=stamp, frame_id=body.frame_id,
                                     topology_id=self._topology_id(vertices, out.faces),
                                     vertices=np.asarray(vertices, np.float32), faces=np.asarray(out.faces, np.uint32)))
-        if self._due("marker", stamp):
+        if done.marker_due:
             self.sink.markers(functools.partial(_markers_cdr, vertices, self._mesh_layout(out.faces, len(vertices)),
                                                 joints, body.frame_id, stamp, self.parents))
 
@@ -558,4 +584,5 @@ def create_pipeline(values: Dict[str, Any]):
                                  body_model_path=values["body_model_path"] or None,
                                  mode=values["fusion_mode"], device=values["device"],
                                  encoder_token_shapes=backend_token_shapes(values["encoder"]),
-                                 encoder_name=values["encoder"])
+                                 encoder_name=values["encoder"], precision=values["network_precision"],
+                                 srn_rate=values["srn_rate"], srn_tolerance_s=values["slop"])
