@@ -85,3 +85,15 @@ def test_ros_holds_only_the_ros_edge() -> None:
 def test_only_ros_imports_rclpy_or_messages() -> None:
     leaks = [str(p.relative_to(PACKAGE.parent)) for p in _modules() if _floor_of(p) != "ros" and _imports(p)[1] & ROS_EDGE]
     assert not leaks, f"rclpy or message packages imported outside ros/: {leaks}"
+
+
+def test_graph_probes_and_bag_play_start_without_torch() -> None:
+    """The processes the graph tests start by the dozen (camera stand-ins, recorders, bag play) need no
+    network: importing torch would cost each ~3 s of CPU."""
+    import subprocess
+    import sys
+
+    code = ("import sys, muc_ros.ros.probe, muc_ros.ros.bag_play, muc_ros.ros.bag_record; "
+            "print('torch' in sys.modules)")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.stdout.strip() == "False", result.stderr

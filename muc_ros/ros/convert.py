@@ -9,14 +9,16 @@ buffers instead of element by element through rclpy's Python message classes.
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Type
+from typing import TYPE_CHECKING, Any, Dict, List, Type
 
 from muc_ros.bag import convert as bag_convert
 from muc_ros.bag import images as bag_images
 from muc_ros.bag.typestore import muc_typestore
 from muc_ros.core.diagnostics import StatusReport
-from muc_ros.core.human_outputs import HumanOutputs
 from muc_ros.geometry.types import BodyGroundTruth, BodyMesh, FusedBody, ViewEstimate
+
+if TYPE_CHECKING:  # its rotations import torch: the probes and the encoder's message path go without
+    from muc_ros.core.human_outputs import HumanOutputs
 
 # reading rclpy messages (validated; raise InvalidInput naming the field)
 view_from_msg = bag_convert.view_from_msg
