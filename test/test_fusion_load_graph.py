@@ -41,7 +41,7 @@ def _run(tmp: Path, env: dict, seconds: float, extra=lambda cam: [], sample_rss_
             time.sleep(max(0.0, start_at + at - time.time()))
             rss.append(_rss_kb(g.procs["fusion"].pid))
         for cam in CAMS:
-            assert g.procs[cam].wait(seconds + 60) == 0, g.output(cam)
+            assert g.wait(cam, seconds + 60) == 0, g.output(cam)
         time.sleep(1.5)
         assert g.stop("fusion") == 0, g.output("fusion")
         g.stop("recorder")

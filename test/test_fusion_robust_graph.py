@@ -36,7 +36,7 @@ def test_undecodable_and_oversized_views_are_counted_and_warned_without_rmw_nois
         g.wait_for("recorder", "recorder up", 30)
         g.start("raw", [PY, str(PROCS / "raw_views.py"), "--bad", "3", "--good", "30", "--big-bytes", "200000"],
                 ros_domain_env)
-        assert g.procs["raw"].wait(60) == 0, g.output("raw")
+        assert g.wait("raw", 60) == 0, g.output("raw")
         time.sleep(1.5)  # the diagnostics period after the last view
         assert g.stop("fusion") == 0, g.output("fusion")
         g.stop("recorder")

@@ -93,7 +93,7 @@ def test_four_cameras_fused_as_the_synchroniser_says_and_other_domain_gets_nothi
         g.wait_for("recorder", "recorder up", 30)
         start_cameras(g, ros_domain_env, seconds=5.5)
         for cam in CAMS:
-            assert g.procs[cam].wait(40) == 0, g.output(cam)
+            assert g.wait(cam, 40) == 0, g.output(cam)
         time.sleep(1.0)
         assert g.stop("fusion") == 0, g.output("fusion")
         assert g.stop("fusion_other") == 0
@@ -119,7 +119,7 @@ def test_camera_killed_half_way_fusion_goes_on_with_three_views(tmp_path, ros_do
         time.sleep(max(0.0, start_at + 3.0 - time.time()))
         g.procs["cam3"].kill()
         for cam in CAMS[:3]:
-            assert g.procs[cam].wait(40) == 0, g.output(cam)
+            assert g.wait(cam, 40) == 0, g.output(cam)
         time.sleep(1.0)
         assert g.stop("fusion") == 0, g.output("fusion")
         g.stop("recorder")
@@ -153,7 +153,7 @@ def test_encoder_node_pairs_images_with_ground_truth_and_survives_bad_input(tmp_
                             "-p", "camera_id:=cam0", "-p", "backend:=simulated"], ros_domain_env)
         g.wait_for("encoder", "encoder 'simulated'", 60)
         g.start("source", [PY, str(source), str(tmp_path / "views.jsonl"), str(frames)], ros_domain_env)
-        assert g.procs["source"].wait(60) == 0, g.output("source")
+        assert g.wait("source", 60) == 0, g.output("source")
         assert g.procs["encoder"].poll() is None, g.output("encoder")
         assert g.stop("encoder") == 0, g.output("encoder")
     views = read_jsonl(tmp_path / "views.jsonl")

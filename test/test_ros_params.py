@@ -253,7 +253,7 @@ def test_slop_changes_live_and_the_next_sets_follow_it(tmp_path, ros_domain_env)
                            str(config)], ros_domain_env)
         g.wait_for("fusion", "fusing 2 views", 60)
         g.start("client", [sys.executable, str(client)], ros_domain_env)
-        assert g.procs["client"].wait(120) == 0, g.output("client")
+        assert g.wait("client", 120) == 0, g.output("client")
         assert g.stop("fusion") == 0, g.output("fusion")
     report = json.loads(g.output("client").strip().splitlines()[-1])
     assert report["accepted"] == {"successful": True, "reason": ""}

@@ -52,7 +52,7 @@ def test_tf_and_hri_outputs_hold_the_reference_frame(tmp_path, ros_domain_env):
             g.start(cam, [PY, "-m", "muc_ros.ros.probe", "views", "--camera", cam, "--rate", "20", "--seconds",
                           str(seconds), "--log", str(tmp_path / f"{cam}.jsonl")], ros_domain_env)
         for cam in ("cam0", "cam1"):
-            assert g.procs[cam].wait(60) == 0, g.output(cam)
+            assert g.wait(cam, 60) == 0, g.output(cam)
         wait_until(lambda: _counted_without_reference(tmp_path) == len(_cam1_only(tmp_path)) > 0, 15,
                    lambda: g.output("fusion"))  # diagnostics after the last sets
         for name in ("hri", "recorder", "fusion"):

@@ -69,6 +69,13 @@ class ProcessGroup:
             assert time.monotonic() < deadline, f"{name} did not print {text!r} in {timeout} s:\n{self.output(name)}"
             time.sleep(0.05)
 
+    def wait(self, name: str, timeout: float) -> int:
+        """The exit status of process `name`; AssertionError with its output if it runs past `timeout` s."""
+        try:
+            return self.procs[name].wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{name} still running after {timeout} s:\n{self.output(name)}") from None
+
     def stop(self, name: str, timeout: float = 10.0) -> int:
         """SIGINT, then SIGKILL after `timeout` seconds; returns the exit status."""
         proc = self.procs[name]
@@ -137,7 +144,9 @@ def run_views(args: argparse.Namespace, out: TextIO) -> None:
                 time.sleep(delay)
             jitter = int(rng.uniform(-args.jitter_ms, args.jitter_ms) * 1e6) // (args.burst_factor if bursting else 1)
             publish(sub_due + jitter, "burst" if j else "frame")
-    pub.wait_for_all_acked(Duration(seconds=2))  # deliver the last views before the writer goes away
+    print(f"{args.camera} published its views", flush=True)
+    acked = pub.wait_for_all_acked(Duration(seconds=2))  # deliver the last views before the writer goes away
+    print(f"{args.camera} {'all acknowledged' if acked else 'not all acknowledged in 2 s'}", flush=True)
     node.destroy_node()
 
 
