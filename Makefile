@@ -4,6 +4,10 @@
 #   make test-unit   the unit tier only (no processes, no DDS): the quick check while editing
 VENV ?= .venv
 PY := $(VENV)/bin/python
+# test processes (pytest-xdist): graph tests spend much of their time waiting on DDS and cameras
+# running in real time, so two workers keep both cores of a 2-core machine busy; TEST_JOBS=0 runs serially
+TEST_JOBS ?= 2
+PYTEST := $(PY) -m pytest -n $(TEST_JOBS) --dist worksteal
 
 .PHONY: demo setup test test-unit test-slow bench clean
 
@@ -15,11 +19,11 @@ setup:
 
 test:
 	@test -x $(PY) || { echo "no $(VENV): run 'make demo' (or 'make setup') first" >&2; exit 2; }
-	$(PY) -m pytest
+	$(PYTEST)
 
 test-unit:
 	@test -x $(PY) || { echo "no $(VENV): run 'make demo' (or 'make setup') first" >&2; exit 2; }
-	$(PY) -m pytest -m "not slow and not graph"
+	$(PYTEST) -m "not slow and not graph"
 
 test-slow:
 	$(PY) -m pytest -m slow
