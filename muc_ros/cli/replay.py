@@ -70,7 +70,7 @@ def run_replay(args: argparse.Namespace) -> int:
     set_threads(args)
     try:
         params = collect_params(args)
-        with tqdm(unit="msg", desc="replay", disable=args.quiet) as bar:
+        with tqdm(unit="msg", desc="replay", disable=args.quiet, delay=1.0) as bar:  # no bar for a quick refusal
             def progress(n: int, total: int) -> None:
                 bar.total = total
                 bar.update(n)
