@@ -8,17 +8,22 @@ Baselines measured in the same run: the body fit against 100 Adam steps on the s
 "few optimiser steps" alternative), Holistic against the pose-only solution, and the whole image
 against MediaPipe alone.
 
-Real footage (../shared/real, cam01, when it is there): the whole backend (person detector every
-10th frame, subject tracked, landmarks on its region, fits, message) per image at 540 x 960 and
-1080 x 1920, in CPU time of this process (all of MediaPipe's threads), beside the rendered-image
-figure, with the share of the landmark model, the person detector and the fits.
+Real footage (../shared/real, when it is there): the whole backend (person detector every 10th
+frame, subject tracked, landmarks on its region, fits, message) on the 4 cameras at 544 x 960
+(cam01 also at 1088 x 1920), in CPU time of this process per image (all of MediaPipe's threads, 1
+torch thread), in its default video mode (landmark model on every LANDMARK_EVERY-th image, optical
+flow between, hands and face on every PARTS_EVERY-th model run) against every model on every
+image, with the share of the landmark models, the person detector, the flow and the fits; and the
+accuracy that costs: each camera's 2D pose landmarks against the projection of the same landmark
+triangulated, with the rig's calibration, from the other three cameras' every-image landmarks
+(the calibration is used by this benchmark only).
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import List, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 import torch
@@ -27,6 +32,8 @@ from muc_ros.eval.timing import BenchRow, time_ms
 
 GROUP = "landmarks"
 ADAM_STEPS = 100
+REAL_SIZE = (544, 960)  # width, height: the real footage at half its resolution
+WARM_UP = 5  # frames per camera before the real-footage timing starts
 
 
 def _adam_fit(fitter, target, steps: int) -> torch.Tensor:
@@ -57,60 +64,152 @@ def real_video(name: str = "cam01.mp4") -> Optional[Path]:
     return None
 
 
-def _real_rows(path: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
-    """CPU time per image of the whole landmarks backend on real frames, and where it goes."""
+def _read_frames(path: Path, frames: int, size: Tuple[int, int]) -> List[np.ndarray]:
+    """The first `frames` frames of a video, RGB, resized to size (width, height)."""
     import cv2
 
-    from muc_ros.encoder.landmarks.backend import LandmarkEncoder
-    from muc_ros.geometry.types import ImageFrame
-
     capture = cv2.VideoCapture(str(path))
-    full = []
+    out = []
     for _ in range(frames):
         ok, bgr = capture.read()
         if not ok:
             break
-        full.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        out.append(rgb if rgb.shape[1::-1] == size else cv2.resize(rgb, size, interpolation=cv2.INTER_AREA))
     capture.release()
-    rows = []
-    for width, height in ((544, 960), (1088, 1920)):
-        images = [f if f.shape[1] == width else cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA)
-                  for f in full]
-        encoder = LandmarkEncoder()
-        spent = {"landmarks": 0.0, "people": 0.0}
-        for part, owner, method in (("landmarks", encoder.detector, "detect"), ("people", encoder.people, "detect")):
-            def timed(*args, _call=getattr(owner, method), _part=part):
-                t0 = time.process_time()
-                try:
-                    return _call(*args)
-                finally:
-                    spent[_part] += time.process_time() - t0
-            setattr(owner, method, timed)
-        warm = 5
-        found = 0
-        for i, image in enumerate(images):
-            if i == warm:
-                start, spent["landmarks"], spent["people"] = time.process_time(), 0.0, 0.0
-            found += encoder.estimate([ImageFrame(i * 16_666_667, "cam0", "f", image)])[0] is not None
-        n = len(images) - warm
-        total = 1e3 * (time.process_time() - start) / n
-        note = (f"real footage ../shared/real cam01, {n} frames at 60 fps after {warm} warm-up, {width}x{height}, "
-                f"video mode, subject tracked, CPU time of the process (all threads), machine shared; "
-                f"person found in {found} of {len(images)}")
-        size = f"{height}x{width}"
-        landmarks_ms, people_ms = 1e3 * spent["landmarks"] / n, 1e3 * spent["people"] / n
-        rows += [
-            BenchRow(GROUP, f"real {size}: total per image, CPU", total, "ms", baseline_ms,
-                     "rendered 480x640 total", target="<= 33 ms" if width == 544 else "", note=note),
-            BenchRow(GROUP, f"real {size}: landmark model (Holistic on the subject's region)", landmarks_ms, "ms",
-                     total, "total", note=note),
-            BenchRow(GROUP, f"real {size}: person detector (every 10th frame)", people_ms, "ms", total, "total",
-                     note=note),
-            BenchRow(GROUP, f"real {size}: fits, tokens, message", total - landmarks_ms - people_ms, "ms", total,
-                     "total", note=note),
-        ]
-        encoder.close()
+    return out
+
+
+def _run_backend(cameras: List[List[np.ndarray]], landmark_every: int, parts_every: int
+                 ) -> Tuple[float, Dict[str, float], List[List[Optional[np.ndarray]]], int]:
+    """The landmarks backend on every camera's frames (60 fps stamps, video mode, subject tracked).
+    -> (CPU ms per image after WARM_UP frames per camera, ms per image of each part, the 2D
+    landmarks (33, 2) it fitted per camera and frame (None: no estimate), estimates made)."""
+    from muc_ros.encoder.landmarks.backend import LandmarkEncoder
+    from muc_ros.geometry.types import ImageFrame
+
+    encoder = LandmarkEncoder(landmark_every=landmark_every, parts_every=parts_every)
+    spent = {"landmark model": 0.0, "person detector": 0.0, "optical flow": 0.0}
+    for part, owner, method in (("landmark model", encoder.detector, "detect"),
+                                ("person detector", encoder.people, "detect"), ("optical flow", encoder.flow, "track")):
+        def timed(*args, _call=getattr(owner, method), _part=part, **kwargs):
+            t0 = time.process_time()
+            try:
+                return _call(*args, **kwargs)
+            finally:
+                spent[_part] += time.process_time() - t0
+        setattr(owner, method, timed)
+    seen: Dict[Tuple[str, int], np.ndarray] = {}
+    landmarks_of = encoder._landmarks
+
+    def kept(frame):
+        found = landmarks_of(frame)
+        if found is not None:
+            seen[(frame.camera_id, frame.stamp_ns)] = found.image_xy.copy()
+        return found
+    encoder._landmarks = kept
+    frames = len(cameras[0])
+    made, cpu = 0, 0.0
+    for f in range(frames):
+        if f == WARM_UP:
+            cpu, made = time.process_time(), 0
+            spent = dict.fromkeys(spent, 0.0)
+        for c, images in enumerate(cameras):
+            stamp = f * 16_666_667
+            made += encoder.estimate([ImageFrame(stamp, f"cam{c}", "f", images[f])])[0] is not None
+    images = (frames - WARM_UP) * len(cameras)
+    total = 1e3 * (time.process_time() - cpu) / images
+    encoder.close()
+    points = [[seen.get((f"cam{c}", f * 16_666_667)) for f in range(frames)] for c in range(len(cameras))]
+    return total, {k: 1e3 * v / images for k, v in spent.items()}, points, made
+
+
+def _loo_errors(calibrations, reference: List[List[Optional[np.ndarray]]],
+                tested: List[List[Optional[np.ndarray]]]) -> np.ndarray:
+    """Pixel distances between each camera's tested 2D landmarks and the projection of the same
+    landmark triangulated (DLT on undistorted rays) from the reference landmarks of the other
+    cameras, where at least two of those saw the person."""
+    from muc_ros.geometry.calibration import undistort_points
+
+    cams = len(calibrations)
+    poses = [np.linalg.inv(c.world_T_camera)[:3] for c in calibrations]
+    errors = []
+    for f in range(len(reference[0])):
+        rays = [None if reference[c][f] is None else undistort_points(calibrations[c], reference[c][f])
+                for c in range(cams)]
+        for c in range(cams):
+            others = [o for o in range(cams) if o != c and rays[o] is not None]
+            if tested[c][f] is None or len(others) < 2:
+                continue
+            seen = undistort_points(calibrations[c], tested[c][f])
+            for i in range(len(seen)):
+                rows = []
+                for o in others:
+                    rows += [rays[o][i, 0] * poses[o][2] - poses[o][0], rays[o][i, 1] * poses[o][2] - poses[o][1]]
+                x = np.linalg.svd(np.array(rows))[2][-1]
+                q = poses[c] @ (x / x[3])
+                errors.append(calibrations[c].K[0, 0] * np.linalg.norm(q[:2] / q[2] - seen[i]))
+    return np.array(errors)
+
+
+def _real_rows(first: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
+    """CPU time per image of the whole landmarks backend on the real footage, where it goes, and
+    what the optical flow between runs of the landmark model costs in accuracy."""
+    from muc_ros.encoder.landmarks.backend import LANDMARK_EVERY, PARTS_EVERY
+    from muc_ros.geometry.calibration import read_calibration
+
+    videos = sorted(first.parent.glob("cam*.mp4"))
+    calibrations = [c.scaled_to(*REAL_SIZE) for c in read_calibration(first.parents[1] / "calibration" / "Calib.qca.txt")]
+    cameras = [_read_frames(v, frames, REAL_SIZE) for v in videos]
+    frames = min(len(c) for c in cameras)
+    cameras = [c[:frames] for c in cameras]
+    every_ms, _, every_points, every_made = _run_backend(cameras, 1, 1)
+    total, shares, points, made = _run_backend(cameras, LANDMARK_EVERY, PARTS_EVERY)
+    large_ms, _, _, _ = _run_backend([_read_frames(first, frames, (2 * REAL_SIZE[0], 2 * REAL_SIZE[1]))],
+                                     LANDMARK_EVERY, PARTS_EVERY)
+    every_error = _loo_errors(calibrations, every_points, every_points)
+    error = _loo_errors(calibrations, every_points, points)
+    cpu = _cpu_model()
+    mode = (f"landmark model on every {LANDMARK_EVERY}nd image (optical flow between), hands and face on every "
+            f"{LANDMARK_EVERY * PARTS_EVERY}th")
+    note = (f"real footage ../shared/real, {len(cameras)} cameras x {frames - WARM_UP} frames at 60 fps after "
+            f"{WARM_UP} warm-up, video mode, subject tracked, CPU time of the process (all threads, 1 torch thread) "
+            f"per image, {cpu}, machine shared; estimates {made} (every-image mode {every_made}) of "
+            f"{len(cameras) * (frames - WARM_UP)}")
+    size = f"{REAL_SIZE[1]}x{REAL_SIZE[0]}"
+    rows = [
+        BenchRow(GROUP, f"real {size}: total per image, CPU ({mode})", total, "ms", every_ms,
+                 "every model on every image", target="<= 33 ms", note=note),
+        BenchRow(GROUP, f"real {size}: total per image, CPU (every model on every image)", every_ms, "ms",
+                 baseline_ms, "rendered 480x640 total", note=note),
+    ]
+    rows += [BenchRow(GROUP, f"real {size}: {part} per image", ms, "ms", total, "total", note=note)
+             for part, ms in shares.items()]
+    rows.append(BenchRow(GROUP, f"real {size}: fits, tokens, message per image", total - sum(shares.values()), "ms",
+                         total, "total", note=note))
+    rows.append(BenchRow(GROUP, f"real {2 * REAL_SIZE[1]}x{2 * REAL_SIZE[0]}: total per image, CPU, cam01",
+                         large_ms, "ms", total, size, note=note))
+    accuracy = ("pose landmarks against their triangulation from the other 3 calibrated cameras' every-image "
+                f"landmarks, pixels at {size}; {len(error)} landmark observations")
+    rows += [BenchRow(GROUP, f"real {size}: landmarks vs calibrated triangulation, {stat} ({mode})",
+                      float(fn(error)), "px", float(fn(every_error)), "every model on every image", note=accuracy)
+             for stat, fn in (("median", np.median), ("90th percentile", lambda e: np.percentile(e, 90)))]
     return rows
+
+
+def _cpu_model() -> str:
+    """The CPU's model name (/proc/cpuinfo), with the cores this process may use."""
+    import os
+
+    name = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{name}, {len(os.sched_getaffinity(0))} cores"
 
 
 def run(quick: bool) -> List[BenchRow]:
@@ -180,10 +279,10 @@ def run(quick: bool) -> List[BenchRow]:
         t_batch = time_ms(lambda: cold_estimator.estimate(batch), repeats)
         detector.close()
         pose_only.close()
+        video = real_video()
+        real = _real_rows(video, 20 if quick else 100, t_total) if video is not None else []
     finally:
         torch.set_num_threads(threads)
-        video = real_video()
-        real = _real_rows(video, 15 if quick else 60, t_total) if video is not None else []
     note = (f"1 torch thread, CPU, 480x640 rendered image, MediaPipe tracking mode; found: "
             f"{', '.join(found) or 'no hands or face'}")
     adam = f"Adam x{ADAM_STEPS}"

@@ -21,6 +21,7 @@ from muc_ros.encoder.base import EncoderBackend
 from muc_ros.encoder.boxes import PersonBoxSource, make_box_source
 from muc_ros.encoder.landmarks.detector import LandmarkDetector, MediaPipeDetector, PoseLandmarks, in_full_image
 from muc_ros.encoder.landmarks.estimator import ENCODER_NAME, ENCODER_VERSION, LandmarkEstimator, ViewInput
+from muc_ros.encoder.landmarks.flow import LandmarkFlow
 from muc_ros.encoder.landmarks.tokens import token_shapes
 from muc_ros.encoder.landmarks.topology import TORSO_LANDMARKS
 from muc_ros.encoder.person import Appearance, SubjectTracker, colour_histogram, region_around
@@ -28,6 +29,10 @@ from muc_ros.geometry.types import ImageFrame, InvalidInput, ViewEstimate
 
 #: frames between two runs of the person detector while the subject is tracked
 DETECT_EVERY = 10
+#: images of a camera per run of the landmark model (optical flow on the others) and landmark-model
+#: runs per run of the hand and face models, in video mode
+LANDMARK_EVERY = 2
+PARTS_EVERY = 2
 SEEN = 0.5  # a landmark counts for the subject's box from this visibility
 REGION_MARGIN = 1.3  # the landmark model sees the subject's box grown by this much
 WHOLE_IMAGE = 0.7  # a region this share of the image or more: the whole image is used
@@ -43,7 +48,11 @@ class LandmarkEncoder(EncoderBackend):
     pixels where given; other cameras are assumed to have a `hfov_deg` horizontal field of view
     and the principal point at the image centre.
     static_image_mode: run MediaPipe's detector on every image (deterministic per image) instead
-    of tracking the person from frame to frame. warm_start: start each camera's fits (body, hands,
+    of tracking the person from frame to frame. In video mode, landmark_every: the landmark model
+    runs on every n-th image of a camera, its landmarks are carried to the images between by
+    optical flow (flow.py; the model runs whenever the flow loses the body); parts_every: the hand
+    and face models run on every n-th run of the landmark model, the estimator carries the last
+    hands and face between (1 and 1: every model on every image). warm_start: start each camera's fits (body, hands,
     face) from its previous frame's solution. solution: "holistic" (pose, hands and face mesh,
     default) or "pose" (the body alone, ~10 ms faster; hands and face neutral). detector: any
     LandmarkDetector (default MediaPipeDetector(solution)).
@@ -66,7 +75,12 @@ class LandmarkEncoder(EncoderBackend):
                  hfov_deg: float = 60.0, static_image_mode: bool = False, min_detection_confidence: float = 0.5,
                  warm_start: bool = True, solution: str = "holistic", detector: Optional[LandmarkDetector] = None,
                  track_subject: bool = True, people=None, detect_every: int = DETECT_EVERY,
-                 boxes: "Optional[str | PersonBoxSource]" = None):
+                 boxes: "Optional[str | PersonBoxSource]" = None, landmark_every: int = LANDMARK_EVERY,
+                 parts_every: int = PARTS_EVERY):
+        for name, value in (("detect_every", detect_every), ("landmark_every", landmark_every),
+                            ("parts_every", parts_every)):
+            if int(value) < 1:
+                raise ValueError(f"landmarks encoder: {name} is {value}, expected an integer >= 1")
         self.detector = detector or MediaPipeDetector(solution, static_image_mode=static_image_mode,
                                                       min_detection_confidence=min_detection_confidence)
         if track_subject and people is None:
@@ -75,7 +89,11 @@ class LandmarkEncoder(EncoderBackend):
             people = PersonDetector()
         self.people = people if track_subject else None
         self.static_image_mode = static_image_mode
-        self.detect_every = max(1, int(detect_every))
+        self.detect_every = int(detect_every)
+        self.landmark_every = 1 if static_image_mode else int(landmark_every)
+        self.parts_every = 1 if static_image_mode else int(parts_every)
+        self.flow = LandmarkFlow()
+        self._model_runs: Dict[str, int] = {}
         self.boxes = None if boxes in (None, "full_frame") else make_box_source(boxes)
         self._trackers: Dict[str, SubjectTracker] = {}
         self._frames: Dict[str, int] = {}
@@ -102,8 +120,7 @@ class LandmarkEncoder(EncoderBackend):
                 raise InvalidInput(f"landmarks encoder: image from camera '{frame.camera_id}' at stamp "
                                    f"{frame.stamp_ns} is {pixels.shape} {pixels.dtype}, expected (H>=16, W>=16, 3) "
                                    "uint8 RGB", "bad_image")
-            landmarks = self._subject_landmarks(frame) if self.people is not None or self.boxes is not None \
-                else self.detector.detect(frame.camera_id, pixels)
+            landmarks = self._landmarks(frame)
             if landmarks is not None:
                 views.append(ViewInput(frame.stamp_ns, frame.camera_id, frame.frame_id, landmarks, frame.camera))
                 slots.append(k)
@@ -119,21 +136,58 @@ class LandmarkEncoder(EncoderBackend):
         return {"persons_in_view": str(tracker.persons_in_view),
                 "bystander_refused": str(self.refused.get(camera_id, 0))}
 
-    # ------------------------------------------------------------------ the subject
-    def _subject_box(self, frame: ImageFrame) -> Optional[np.ndarray]:
-        """The subject's box in this frame: a given box, else the tracked one (detecting every
-        detect_every frames, and whenever the subject is not known)."""
+    # ------------------------------------------------------------------ which model, which person
+    def _landmarks(self, frame: ImageFrame) -> Optional[PoseLandmarks]:
+        """This frame's landmarks of the subject: carried by optical flow on the frames between two
+        runs of the landmark model (when the flow holds and the subject's track accepts them), else
+        from the model; remembered for the next frame's flow."""
         camera, stamp = frame.camera_id, frame.stamp_ns
+        count = self._frames.get(camera, 0)
+        self._frames[camera] = count + 1
         tracker = self._trackers.setdefault(camera, SubjectTracker())
+        if stamp <= tracker.last_stamp_ns:  # a new sequence
+            self._new_sequence(camera)
+            count = 0
+        landmarks = None
+        subject = self.people is not None or self.boxes is not None
+        if count % self.landmark_every and count % self.detect_every and (tracker.confirmed or not subject) and \
+                (self.boxes is None or self.boxes.box_for(frame) is None):
+            landmarks = self.flow.track(camera, frame.pixels)
+            seen = None if landmarks is None or not subject else box_from_landmarks(landmarks)
+            if subject and (seen is None or not tracker.observe(stamp, seen)):
+                landmarks = None
+        if landmarks is None:
+            runs = self._model_runs.get(camera, 0)
+            self._model_runs[camera] = runs + 1
+            parts = runs % self.parts_every == 0
+            landmarks = self._subject_landmarks(frame, count, parts) if subject else \
+                self.detector.detect(camera, frame.pixels, parts=parts)
+        if landmarks is None or self.static_image_mode:
+            self.flow.forget(camera)
+        else:
+            self.flow.remember(camera, frame.pixels, landmarks)
+        return landmarks
+
+    def _new_sequence(self, camera: str) -> None:
+        self._trackers[camera].reset()
+        self._appearance.pop(camera, None)
+        self._frames[camera] = 1
+        self._model_runs.pop(camera, None)
+        self.flow.forget(camera)
+
+    # ------------------------------------------------------------------ the subject
+    def _subject_box(self, frame: ImageFrame, count: int) -> Optional[np.ndarray]:
+        """The subject's box in this frame (the camera's `count`-th): a given box, else the tracked
+        one (detecting every detect_every frames, and whenever the subject is not known)."""
+        camera, stamp = frame.camera_id, frame.stamp_ns
+        tracker = self._trackers[camera]
         height, width = frame.pixels.shape[:2]
         given = self.boxes.box_for(frame) if self.boxes is not None else None
         if given is not None:
             return tracker.force(stamp, given)
-        if self.static_image_mode or stamp <= tracker.last_stamp_ns:  # each image alone, or a new sequence
+        if self.static_image_mode:  # each image alone
             tracker.reset()
             self._appearance.pop(camera, None)
-        count = self._frames.get(camera, 0)
-        self._frames[camera] = count + 1
         if self.people is not None and (not tracker.confirmed or count % self.detect_every == 0):
             candidates = self.people.detect(frame.pixels)
             subject = tracker.update(stamp, candidates, width, height)
@@ -141,17 +195,17 @@ class LandmarkEncoder(EncoderBackend):
             return subject
         return tracker.predicted(stamp)
 
-    def _subject_landmarks(self, frame: ImageFrame) -> Optional[PoseLandmarks]:
+    def _subject_landmarks(self, frame: ImageFrame, count: int, parts: bool) -> Optional[PoseLandmarks]:
         camera, stamp = frame.camera_id, frame.stamp_ns
-        box = self._subject_box(frame)
+        box = self._subject_box(frame, count)
         if self.static_image_mode:  # each image alone: the person chosen, nothing to keep it against
-            return self._detect_in(frame, box)
+            return self._detect_in(frame, box, parts=parts)
         tracker = self._trackers[camera]
         appearance = self._appearance.setdefault(camera, Appearance())
         others: List[np.ndarray] = []
         hidden: List[np.ndarray] = []
         for attempt in range(2):
-            landmarks = self._detect_in(frame, box, others, hidden)
+            landmarks = self._detect_in(frame, box, others, hidden, parts)
             if landmarks is None:
                 return None
             seen = box_from_landmarks(landmarks)
@@ -171,18 +225,18 @@ class LandmarkEncoder(EncoderBackend):
         return None
 
     def _detect_in(self, frame: ImageFrame, box: Optional[np.ndarray], others: Sequence[np.ndarray] = (),
-                   hidden: Sequence[np.ndarray] = ()) -> Optional[PoseLandmarks]:
+                   hidden: Sequence[np.ndarray] = (), parts: bool = True) -> Optional[PoseLandmarks]:
         """Landmarks in the region around `box` (the whole image when None), with the parts of the
         `others` boxes outside the subject's box, and the `hidden` boxes, greyed out."""
         pixels = frame.pixels
         if box is None:
-            return self.detector.detect(frame.camera_id, pixels)
+            return self.detector.detect(frame.camera_id, pixels, parts=parts)
         height, width = pixels.shape[:2]
         x0, y0, x1, y1 = region_around(box, width, height, REGION_MARGIN)
         if x1 - x0 < 16 or y1 - y0 < 16:
             return None
         if (x1 - x0) * (y1 - y0) >= WHOLE_IMAGE * width * height and not others and not hidden:
-            return self.detector.detect(frame.camera_id, pixels)  # the subject fills the view
+            return self.detector.detect(frame.camera_id, pixels, parts=parts)  # the subject fills the view
         crop = np.array(pixels[y0:y1, x0:x1]) if others or hidden else np.ascontiguousarray(pixels[y0:y1, x0:x1])
         if others:
             inside = (slice(max(int(box[1]) - y0, 0), max(int(box[3]) - y0, 0)),
@@ -191,7 +245,7 @@ class LandmarkEncoder(EncoderBackend):
             _grey(crop, others, x0, y0)
             crop[inside] = keep
         _grey(crop, hidden, x0, y0)
-        found = self.detector.detect(frame.camera_id, crop)
+        found = self.detector.detect(frame.camera_id, crop, parts=parts)
         return None if found is None else in_full_image(found, np.array([x0, y0]), width, height)
 
     def close(self) -> None:

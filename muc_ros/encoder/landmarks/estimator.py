@@ -7,7 +7,7 @@ fusion checkpoint for this backend is trained on exactly the estimates the backe
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
@@ -17,12 +17,13 @@ from muc_ros import __version__
 from muc_ros.encoder.landmarks.boxes import box_of
 from muc_ros.encoder.landmarks.detector import PoseLandmarks
 from muc_ros.encoder.landmarks.fitting import FitResult, FitState, FitTarget, PoseFitter
-from muc_ros.encoder.landmarks.parts import PartFitter, ViewParts
+from muc_ros.encoder.landmarks.parts import PartEstimate, PartFitter, ViewParts
 from muc_ros.encoder.landmarks.skeleton import LandmarkSkeleton
 from muc_ros.encoder.landmarks.tokens import HAND_LANDMARKS, TokenPacker, ViewFit
 from muc_ros.encoder.landmarks.topology import (
     FACE_LANDMARKS,
     LANDMARK_FIT_WEIGHT,
+    LANDMARK_NAMES,
     body_pose_limits,
     joint_evidence_matrix,
 )
@@ -40,6 +41,8 @@ PART_BOX_MARGIN = 1.3  # around a found hand's 21 landmarks / the face mesh's 51
 JAW_JOINT, FIRST_LEFT_FINGER, FIRST_RIGHT_FINGER = 22, 25, 40
 NECK, HEAD = 12, 15
 MIN_PLACEMENT_WEIGHT = 0.05  # a landmark counts towards placing the body from this fit weight x visibility
+#: the pose landmark each part moves with while it is carried: left hand, right hand, face
+PART_ANCHORS = tuple(LANDMARK_NAMES.index(name) for name in ("left_wrist", "right_wrist", "nose"))
 
 
 @dataclass
@@ -64,6 +67,9 @@ class LandmarkEstimator:
     are at most max_warm_gap_ns older and fitted well (body: RMS residual below
     max_warm_residual_m; face: accepted, see parts.py); hands start from their own landmarks
     every frame (hands.py).
+    Views whose landmarks say parts_fresh=False (the hand and face models did not look at that
+    image) carry the camera's last fitted hands and face, at most max_warm_gap_ns old, their boxes
+    moved with the wrists and nose; older or none: fitted from what the landmarks hold.
     """
 
     def __init__(self, body_model, intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,
@@ -79,6 +85,7 @@ class LandmarkEstimator:
         self.max_warm_gap_ns = max_warm_gap_ns
         self.max_warm_residual_m = max_warm_residual_m
         self._previous: Dict[str, Tuple[int, FitState]] = {}
+        self._last_parts: Dict[str, Tuple[int, ViewParts, np.ndarray]] = {}  # stamp, parts, anchors (3, 2) px
         self.parts = PartFitter(body_model, warm_start=warm_start, max_warm_gap_ns=max_warm_gap_ns)
         self._evidence = joint_evidence_matrix()
         self._tokens = TokenPacker()
@@ -100,6 +107,7 @@ class LandmarkEstimator:
     def reset(self) -> None:
         """Forget every camera's previous solutions."""
         self._previous.clear()
+        self._last_parts.clear()
         self.parts.reset()
 
     # ------------------------------------------------------------------ fit
@@ -220,11 +228,36 @@ class LandmarkEstimator:
     def _part_box(part, lm: PoseLandmarks) -> np.ndarray:
         return box_of(part.points, np.ones(len(part.points)), lm.width, lm.height, PART_BOX_MARGIN, square=True)
 
+    def view_parts(self, views: Sequence[ViewInput]) -> List[ViewParts]:
+        """Each view's hands and face: fitted (one batch), or carried (see the class docstring)."""
+        out: List[Optional[ViewParts]] = [None] * len(views)
+        fresh = []
+        for i, v in enumerate(views):
+            last = self._last_parts.get(v.camera_id)
+            if v.landmarks.parts_fresh or last is None or not 0 < v.stamp_ns - last[0] <= self.max_warm_gap_ns:
+                fresh.append(i)
+                continue
+            shift = v.landmarks.image_xy[list(PART_ANCHORS)] - last[2]
+            out[i] = ViewParts(*(_moved(part, d) for part, d in zip((last[1].left_hand, last[1].right_hand,
+                                                                     last[1].face), shift)))
+        for i, parts in zip(fresh, self.parts.fit([(views[i].camera_id, views[i].stamp_ns, views[i].landmarks)
+                                                   for i in fresh])):
+            out[i] = parts
+            if views[i].landmarks.parts_fresh:
+                self._last_parts[views[i].camera_id] = (views[i].stamp_ns, parts,
+                                                        views[i].landmarks.image_xy[list(PART_ANCHORS)].copy())
+        return out
+
     def estimate(self, views: Sequence[ViewInput]) -> List[Optional[ViewEstimate]]:
         """One ViewEstimate (or None, see build) per view, same order."""
         if not views:
             return []
         views = [ViewInput(v.stamp_ns, v.camera_id, v.frame_id, v.landmarks.validated(), v.camera) for v in views]
-        parts = self.parts.fit([(v.camera_id, v.stamp_ns, v.landmarks) for v in views])
+        parts = self.view_parts(views)
         return [self.build(v, *fitted, p) for v, fitted, p in zip(views, self.fit(views), parts)]
 
+
+
+def _moved(part: PartEstimate, shift: np.ndarray) -> PartEstimate:
+    """The part with its points moved by `shift` (2,) pixels."""
+    return replace(part, points=(part.points + shift.astype(np.float32)) if len(part.points) else part.points)
