@@ -196,6 +196,24 @@ def test_holistic_runs_without_touching_the_network(monkeypatch, model):
     assert landmarks is not None and landmarks.face is not None
 
 
+def test_hand_and_face_models_run_only_on_the_images_asked_for(model):
+    """Video mode, one graph: parts=False gives the pose alone (flagged), parts=True the hands and face."""
+    from muc_ros.encoder.landmarks.detector import MediaPipeDetector
+
+    image, _ = render_known_pose(model, POSES["step_arms_forward"], 0.0, NEAR, hand_curl=0.5)
+    detector = MediaPipeDetector("holistic", static_image_mode=False)
+    try:
+        found = [detector.detect("cam0", image, parts=parts) for parts in (True, False, True)]
+    finally:
+        detector.close()
+    assert all(f is not None for f in found)
+    assert [f.parts_fresh for f in found] == [True, False, True]
+    assert found[1].left_hand is None and found[1].right_hand is None and found[1].face is None
+    for f in (found[0], found[2]):
+        assert f.face is not None and (f.left_hand is not None or f.right_hand is not None)
+    assert np.abs(found[1].image_xy - found[0].image_xy).max() < 10.0  # the same pose either way
+
+
 def test_pose_only_solution_leaves_hands_and_face_neutral(model):
     enc = create_backend("landmarks", body_model=model, static_image_mode=True, solution="pose")
     try:

@@ -171,7 +171,7 @@ def _real_rows(first: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
     error = _loo_errors(calibrations, every_points, points)
     cpu = _cpu_model()
     mode = (f"landmark model on every {LANDMARK_EVERY}nd image (optical flow between), hands and face on every "
-            f"{LANDMARK_EVERY * PARTS_EVERY}th")
+            f"{LANDMARK_EVERY * PARTS_EVERY}th image")
     note = (f"real footage ../shared/real, {len(cameras)} cameras x {frames - WARM_UP} frames at 60 fps after "
             f"{WARM_UP} warm-up, video mode, subject tracked, CPU time of the process (all threads, 1 torch thread) "
             f"per image, {cpu}, machine shared; estimates {made} (every-image mode {every_made}) of "

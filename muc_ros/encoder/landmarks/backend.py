@@ -32,7 +32,7 @@ DETECT_EVERY = 10
 #: images of a camera per run of the landmark model (optical flow on the others) and landmark-model
 #: runs per run of the hand and face models, in video mode
 LANDMARK_EVERY = 2
-PARTS_EVERY = 2
+PARTS_EVERY = 3
 SEEN = 0.5  # a landmark counts for the subject's box from this visibility
 REGION_MARGIN = 1.3  # the landmark model sees the subject's box grown by this much
 WHOLE_IMAGE = 0.7  # a region this share of the image or more: the whole image is used

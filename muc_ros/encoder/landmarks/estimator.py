@@ -74,7 +74,7 @@ class LandmarkEstimator:
 
     def __init__(self, body_model, intrinsics: Optional[Mapping[str, Tuple[float, float, float, float]]] = None,
                  hfov_deg: float = 60.0, warm_start: bool = True, max_warm_gap_ns: int = 500_000_000,
-                 max_warm_residual_m: float = 0.25, iterations: int = 6, warm_iterations: int = 3):
+                 max_warm_residual_m: float = 0.25, iterations: int = 6, warm_iterations: int = 2):
         self.skeleton = LandmarkSkeleton.from_body_model(body_model)
         self.fitter = PoseFitter(self.skeleton, iterations=iterations, warm_iterations=warm_iterations)
         self.num_betas = int(body_model.num_betas)
