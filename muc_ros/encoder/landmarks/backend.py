@@ -24,7 +24,7 @@ from muc_ros.encoder.landmarks.estimator import ENCODER_NAME, ENCODER_VERSION, L
 from muc_ros.encoder.landmarks.flow import LandmarkFlow
 from muc_ros.encoder.landmarks.tokens import token_shapes
 from muc_ros.encoder.landmarks.topology import TORSO_LANDMARKS
-from muc_ros.encoder.person import Appearance, SubjectTracker, colour_histogram, region_around
+from muc_ros.encoder.person import Appearance, SubjectTracker, box_iou, colour_histogram, region_around
 from muc_ros.geometry.types import ImageFrame, InvalidInput, ViewEstimate
 
 #: frames between two runs of the person detector while the subject is tracked
@@ -36,6 +36,7 @@ PARTS_EVERY = 3
 SEEN = 0.5  # a landmark counts for the subject's box from this visibility
 REGION_MARGIN = 1.3  # the landmark model sees the subject's box grown by this much
 WHOLE_IMAGE = 0.7  # a region this share of the image or more: the whole image is used
+MATCH_IOU = 0.3  # a landmarks' box is a detected person's from this IoU
 TORSO_CORE = np.array([0.5, 0.7])  # the middle of the shoulders-hips box (clothes, not background)
 
 
@@ -50,7 +51,8 @@ class LandmarkEncoder(EncoderBackend):
     static_image_mode: run MediaPipe's detector on every image (deterministic per image) instead
     of tracking the person from frame to frame. In video mode, landmark_every: the landmark model
     runs on every n-th image of a camera, its landmarks are carried to the images between by
-    optical flow (flow.py; the model runs whenever the flow loses the body); parts_every: the hand
+    optical flow (flow.py; the model runs whenever the flow loses the body, and the flow stands in
+    for a run of the model that found nobody, or only someone else); parts_every: the hand
     and face models run on every n-th run of the landmark model, the estimator carries the last
     hands and face between (1 and 1: every model on every image). warm_start: start each camera's fits (body, hands,
     face) from its previous frame's solution. solution: "holistic" (pose, hands and face mesh,
@@ -98,6 +100,7 @@ class LandmarkEncoder(EncoderBackend):
         self._trackers: Dict[str, SubjectTracker] = {}
         self._frames: Dict[str, int] = {}
         self._others: Dict[str, List[np.ndarray]] = {}  # the last detection's other persons, per camera
+        self._candidates: Dict[str, List[np.ndarray]] = {}  # the last detection's persons, per camera
         self._appearance: Dict[str, Appearance] = {}
         self.refused: Dict[str, int] = {}
         if body_model is None:
@@ -150,23 +153,35 @@ class LandmarkEncoder(EncoderBackend):
             count = 0
         landmarks = None
         subject = self.people is not None or self.boxes is not None
-        if count % self.landmark_every and count % self.detect_every and (tracker.confirmed or not subject) and \
-                (self.boxes is None or self.boxes.box_for(frame) is None):
-            landmarks = self.flow.track(camera, frame.pixels)
-            seen = None if landmarks is None or not subject else box_from_landmarks(landmarks)
-            if subject and (seen is None or not tracker.observe(stamp, seen)):
-                landmarks = None
+        given = self.boxes is not None and self.boxes.box_for(frame) is not None
+        between = count % self.landmark_every and count % self.detect_every
+        if between and not given:
+            landmarks = self._followed(frame, subject)
         if landmarks is None:
             runs = self._model_runs.get(camera, 0)
             self._model_runs[camera] = runs + 1
             parts = runs % self.parts_every == 0
             landmarks = self._subject_landmarks(frame, count, parts) if subject else \
                 self.detector.detect(camera, frame.pixels, parts=parts)
+            if landmarks is None and not between and not given and not self.static_image_mode:
+                landmarks = self._followed(frame, subject)  # the model lost the subject for this frame
         if landmarks is None or self.static_image_mode:
             self.flow.forget(camera)
         else:
             self.flow.remember(camera, frame.pixels, landmarks)
         return landmarks
+
+    def _followed(self, frame: ImageFrame, subject: bool) -> Optional[PoseLandmarks]:
+        """The previous frame's landmarks carried here by optical flow, when the flow holds and (where
+        a subject is tracked) its track accepts them; else None."""
+        tracker = self._trackers[frame.camera_id]
+        if subject and not tracker.confirmed:
+            return None
+        landmarks = self.flow.track(frame.camera_id, frame.pixels)
+        if landmarks is None or not subject:
+            return landmarks
+        seen = box_from_landmarks(landmarks)
+        return landmarks if seen is not None and tracker.observe(frame.stamp_ns, seen) else None
 
     def _new_sequence(self, camera: str) -> None:
         self._trackers[camera].reset()
@@ -191,6 +206,7 @@ class LandmarkEncoder(EncoderBackend):
         if self.people is not None and (not tracker.confirmed or count % self.detect_every == 0):
             candidates = self.people.detect(frame.pixels)
             subject = tracker.update(stamp, candidates, width, height)
+            self._candidates[camera] = candidates
             self._others[camera] = [c for c in candidates if subject is None or not tracker.matches(c, stamp)]
             return subject
         return tracker.predicted(stamp)
@@ -211,18 +227,50 @@ class LandmarkEncoder(EncoderBackend):
             seen = box_from_landmarks(landmarks)
             torso = torso_box(landmarks)
             colours = None if torso is None else colour_histogram(frame.pixels, torso)
-            if seen is None or (appearance.accepts(colours) and tracker.observe(stamp, seen)):
+            if seen is not None and not tracker.confirmed and self._another_candidate(camera, seen, box):
+                tracker.force(stamp, seen)  # not confirmed yet: the person the model found in the region is chosen
+            # colours tell persons apart where they overlap; elsewhere position decides (a turning or
+            # lit-up torso changes its colours)
+            looked = appearance.accepts(colours) or not self._crowded(camera, box, frame)
+            if seen is None or (looked and tracker.observe(stamp, seen)):
                 appearance.learn(colours)
                 return landmarks
+            self.detector.reset(camera)
+            candidates = self._candidates.get(camera, [])
+            rest = _all_but_nearest(candidates, box) if box is not None else []
+            if not tracker.confirmed and rest:
+                # a choice not confirmed whose region held someone else: the next best person instead
+                height, width = frame.pixels.shape[:2]
+                box = tracker.update(stamp, rest, width, height)
+                tracker.persons_in_view = len(candidates)
+                self._others[camera] = _all_but_nearest(candidates, box)
+                others, hidden = [], []
+                continue
             # the landmark model followed someone else: search the region again with the other persons
             # greyed out, and the torso of the one it followed
-            self.detector.reset(camera)
             others = self._others.get(camera, [])
             if torso is not None:
                 centre, half = 0.5 * (torso[:2] + torso[2:]), 0.5 * (torso[2:] - torso[:2]) / TORSO_CORE
                 hidden = [np.concatenate([centre - half, centre + half])]
         self.refused[camera] = self.refused.get(camera, 0) + 1
         return None
+
+    def _another_candidate(self, camera: str, seen: np.ndarray, chosen: Optional[np.ndarray]) -> bool:
+        """Whether the landmarks' box `seen` is one of the last detection's persons other than the
+        `chosen` one (IoU >= 0.3 with it, and more than with the chosen box)."""
+        if chosen is None:
+            return False
+        overlaps = [box_iou(seen, c) for c in self._candidates.get(camera, [])]
+        best = max(overlaps, default=0.0)
+        return best >= MATCH_IOU and best > box_iou(seen, chosen) and box_iou(seen, chosen) < MATCH_IOU
+
+    def _crowded(self, camera: str, box: Optional[np.ndarray], frame: ImageFrame) -> bool:
+        """Whether another person of the last detection reaches into the region around the subject's box."""
+        if box is None:
+            return bool(self._others.get(camera))
+        height, width = frame.pixels.shape[:2]
+        region = region_around(box, width, height, REGION_MARGIN).astype(np.float64)
+        return any(box_iou(other, region) > 0.0 for other in self._others.get(camera, []))
 
     def _detect_in(self, frame: ImageFrame, box: Optional[np.ndarray], others: Sequence[np.ndarray] = (),
                    hidden: Sequence[np.ndarray] = (), parts: bool = True) -> Optional[PoseLandmarks]:
@@ -252,6 +300,14 @@ class LandmarkEncoder(EncoderBackend):
         self.detector.close()
         if self.people is not None:
             self.people.close()
+
+
+def _all_but_nearest(boxes: Sequence[np.ndarray], box: np.ndarray) -> List[np.ndarray]:
+    """`boxes` without the one that overlaps `box` most."""
+    if not boxes:
+        return []
+    nearest = int(np.argmax([box_iou(b, box) for b in boxes]))
+    return [b for i, b in enumerate(boxes) if i != nearest]
 
 
 def box_from_landmarks(landmarks: PoseLandmarks) -> Optional[np.ndarray]:
