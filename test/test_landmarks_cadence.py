@@ -1,6 +1,6 @@
-"""The landmark backend's video-mode cadence: optical flow between runs of the landmark model, hand and
-face models on every n-th run, the estimator carrying the last hands and face (no MediaPipe needed:
-the detector here is a stand-in with the LandmarkDetector interface, the flow runs on made-up images)."""
+"""The landmark backend in video mode: optical flow between runs of the landmark model, hand and face
+models on every n-th run, the estimator carrying the last hands and face, and the choice of the subject
+(no MediaPipe needed: stand-ins with the LandmarkDetector / PersonDetector interfaces, made-up images)."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from muc_ros.encoder.landmarks.backend import LandmarkEncoder
 from muc_ros.encoder.landmarks.detector import PoseLandmarks, in_image
 from muc_ros.encoder.landmarks.estimator import LandmarkEstimator, ViewInput
 from muc_ros.encoder.landmarks.flow import LandmarkFlow
+from muc_ros.encoder.person import box_iou
 from muc_ros.geometry.types import ImageFrame
 from muc_ros.sim.landmark_views import LandmarkNoise, synthetic_landmarks
 from test_landmarks_fit import scene
@@ -143,3 +144,51 @@ def test_estimator_carries_the_last_hands_and_face_moved_with_the_wrists(model):
     refit = estimator.view_parts([ViewInput(2_033_000_000, "cam0", "f",
                                             replace(carried_lm, parts_fresh=True).validated())])[0]
     assert not refit.left_hand.found and not refit.right_hand.found
+
+
+class ColourPeople:
+    """PersonDetector stand-in: the same person boxes every call."""
+
+    def __init__(self, boxes):
+        self.boxes = [np.asarray(b, np.float64) for b in boxes]
+
+    def detect(self, rgb):
+        return list(self.boxes)
+
+    def close(self):
+        pass
+
+
+class RedPersonDetector(CountingDetector):
+    """Landmarks over the red pixels of the image it is given; without red, a person in its top-left
+    corner (someone else than the region was cut for)."""
+
+    def __init__(self):
+        super().__init__(grid_points())
+
+    def detect(self, camera_id, rgb, parts=True):
+        self.calls.append(bool(parts))
+        red = np.argwhere((rgb[..., 0] > 200) & (rgb[..., 1] < 50))
+        height, width = rgb.shape[:2]
+        if len(red):
+            (y0, x0), (y1, x1) = red.min(0), red.max(0)
+        else:
+            x0, y0, x1, y1 = 0, 0, 0.2 * width, 0.3 * height
+        points = np.column_stack([np.linspace(x0, x1, 33), np.tile(np.linspace(y0, y1, 11), 3)])
+        lm = landmarks_at(points, hands=False)
+        return replace(lm, width=width, height=height, presence=in_image(points, width, height))
+
+
+def test_a_choice_whose_region_holds_someone_else_gives_way_to_the_next_person(model):
+    """Frame 0: the largest, most central box (a bystander's detection) is chosen, but the landmark
+    model finds someone else in its region; the next person's region holds the red subject: it is
+    estimated in that same frame, and kept."""
+    image = np.full((960, 544, 3), 90, np.uint8)
+    image[200:600, 330:500] = (255, 0, 0)  # the subject
+    chosen, subject = [120, 380, 330, 900], [320, 190, 510, 610]
+    encoder = LandmarkEncoder(body_model=model, detector=RedPersonDetector(), people=ColourPeople([chosen, subject]))
+    for f in range(3):
+        (view,) = encoder.estimate([ImageFrame(f * 16_666_667, "cam0", "f", image)])
+        assert view is not None
+        assert box_iou(view.body_box, [330, 200, 500, 600]) > 0.5, view.body_box
+    assert encoder.notes("cam0")["persons_in_view"] == "2"
