@@ -11,6 +11,7 @@ import pytest
 
 from muc_ros.bag.images import image_from_msg
 from muc_ros.bag.io import BagReader
+from muc_ros.bag.outputs import OutputOverlapError
 from muc_ros.bag.videos import VideoError, from_videos, output_size
 from muc_ros.cli.main import main
 from muc_ros.geometry.calibration import CameraCalibration
@@ -86,8 +87,13 @@ def test_bad_inputs(tmp_path: Path) -> None:
     portrait = CameraCalibration("cam0", H, W, K, np.zeros(5))
     with pytest.raises(ValueError, match="another aspect ratio"):
         from_videos(tmp_path / "o.mcap", [a], calibrations={"cam0": portrait})
-    with pytest.raises(ValueError, match="is one of the input videos"):
+    with pytest.raises(OutputOverlapError, match="is the input"):
         from_videos(a, [a], overwrite=True)
+    (tmp_path / "calib").mkdir()
+    with pytest.raises(OutputOverlapError, match="is inside the input"):
+        from_videos(tmp_path / "calib" / "o.mcap", [a], inputs=[tmp_path / "calib"])
+    assert main(["bag", "from-videos", "--out", str(a), str(a), "--force", "--quiet"]) == 2  # a usage error
+    assert a.stat().st_size > 0
     with pytest.raises(VideoError, match="shorter than --start"):
         from_videos(tmp_path / "o.mcap", [a], start_s=5.0)
     assert output_size(1088, 1920, 0.5) == (544, 960) and output_size(1087, 1919, 1.0) == (1088, 1920)

@@ -25,6 +25,7 @@ import numpy as np
 from muc_ros.bag import convert as C
 from muc_ros.bag.images import compressed_to_msg, image_to_msg
 from muc_ros.bag.io import BagError, BagWriter, make_qos
+from muc_ros.bag.outputs import check_output
 from muc_ros.geometry.calibration import CameraCalibration
 
 SENSOR_QOS = make_qos(reliable=False, depth=5)
@@ -108,18 +109,19 @@ def from_videos(out: Path | str, videos: Sequence[Path | str], names: Optional[S
                 calibrations: Optional[Dict[str, CameraCalibration]] = None, image_format: str = "raw",
                 scale: float = 1.0, jpeg_quality: int = 90, overwrite: bool = False,
                 progress: Optional[Callable[[int, Optional[int]], None]] = None,
-                encoding: str = "rgb8") -> VideoBagSummary:
+                encoding: str = "rgb8", inputs: Sequence[Path | str] = ()) -> VideoBagSummary:
     """Write the bag (see the module docstring). calibrations: camera name -> calibration (of any image
     size with the video's aspect; K is scaled to the written size). progress(n, total) after each
     frame (total None when the containers do not say). encoding: of the raw images (one of
-    muc_ros.bag.images.WRITE_ENCODINGS, e.g. yuv422_yuy2 as a USB camera sends it). Raises
-    VideoError for unreadable videos, ValueError for bad arguments."""
+    muc_ros.bag.images.WRITE_ENCODINGS, e.g. yuv422_yuy2 as a USB camera sends it). inputs: other
+    files the bag is made from (calibration files): `out` may be none of them nor of the videos
+    (OutputOverlapError, muc_ros.bag.outputs.check_output). Raises VideoError for unreadable
+    videos, ValueError for bad arguments."""
     videos = [Path(v) for v in videos]
     if not videos:
         raise ValueError("from-videos: give at least one video file")
     names = check_names(names or default_names(len(videos)), len(videos))
-    if any(Path(out).resolve() == v.resolve() for v in videos):
-        raise ValueError(f"--out {out} is one of the input videos: it would be replaced")
+    check_output(out, [*videos, *inputs])
     if image_format not in IMAGE_FORMATS:
         raise ValueError(f"--image-format: got '{image_format}', expected one of {', '.join(IMAGE_FORMATS)}")
     if not (scale > 0 and math.isfinite(scale)) or start_s < 0 or (fps is not None and not fps > 0) \
@@ -160,7 +162,7 @@ def _write(out: Path, sources: List[VideoSource], rate: float, stamp0: int, max_
     image_topic = "image" if image_format == "raw" else "image/compressed"
     image_type = "sensor_msgs/msg/Image" if image_format == "raw" else "sensor_msgs/msg/CompressedImage"
     frames = 0
-    with BagWriter(out, overwrite=overwrite) as writer:
+    with BagWriter(out, overwrite=overwrite, inputs=[s.path for s in sources]) as writer:
         for s in sources:
             writer.add_topic(f"/{s.name}/{image_topic}", image_type, qos=[SENSOR_QOS])
             if s.name in infos:

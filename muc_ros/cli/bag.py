@@ -114,7 +114,10 @@ def run_from_videos(args: argparse.Namespace) -> int:
             summary = from_videos(args.out, args.videos, names, fps=args.fps, start_s=args.start,
                                   max_frames=args.max_frames, calibrations=calibrations,
                                   image_format=args.image_format, scale=args.scale, overwrite=args.force,
-                                  progress=progress)
+                                  progress=progress, inputs=args.calibration or ())
+    except OutputOverlapError as exc:
+        print(f"muc-ros bag from-videos: {exc}", file=sys.stderr)
+        return 2
     except (BagError, CalibrationError, ValueError) as exc:
         print(f"muc-ros bag from-videos: {exc}", file=sys.stderr)
         return 1
