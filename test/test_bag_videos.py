@@ -109,6 +109,7 @@ def test_command_on_the_real_footage(tmp_path: Path, capsys) -> None:
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "2 frames per camera at 60 fps" in printed and "camera_info for cam0, cam1, cam2, cam3" in printed
+    assert "-p min_period:=0.0150 -p slop:=0.0083" in printed  # 60 fps: below the default min_period
     types, msgs = _messages(out)
     assert sorted(types) == sorted([f"/cam{i}/{t}" for i in range(4) for t in ("image", "camera_info")])
     info = msgs["/cam0/camera_info"][0][1]

@@ -124,7 +124,22 @@ def run_from_videos(args: argparse.Namespace) -> int:
     sizes = ", ".join(f"{n} {w}x{h}" for n, (w, h) in summary.sizes.items())
     print(f"wrote {summary.path}: {summary.frames} frames per camera at {summary.fps:g} fps ({sizes}); "
           f"camera_info for {', '.join(summary.calibrated) or 'no camera (no --calibration)'}")
+    hint = fusion_rate_hint(summary.fps)
+    if hint:
+        print(hint)
     return 0
+
+
+def fusion_rate_hint(fps: float) -> str:
+    """For cameras faster than the fusion's default min_period allows: the setting that fits their
+    rate (min_period just below the frame period, slop half of it), else ''."""
+    from muc_ros.core.params import FUSION_PARAMS
+
+    default = next(p.default for p in FUSION_PARAMS if p.name == "min_period")
+    if not fps > 0 or 1.0 / fps > default:
+        return ""
+    return (f"note: at {fps:g} fps the frames are {1e3 / fps:.1f} ms apart, less than the fusion's default "
+            f"min_period ({1e3 * default:g} ms): fuse with -p min_period:={0.9 / fps:.4f} -p slop:={0.5 / fps:.4f}")
 
 
 def _number(minimum: float, strict: bool, kind=float):
