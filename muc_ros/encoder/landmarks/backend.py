@@ -99,6 +99,7 @@ class LandmarkEncoder(EncoderBackend):
         self.boxes = None if boxes in (None, "full_frame") else make_box_source(boxes)
         self._trackers: Dict[str, SubjectTracker] = {}
         self._frames: Dict[str, int] = {}
+        self._stamps: Dict[str, int] = {}  # the last frame's stamp per camera
         self._others: Dict[str, List[np.ndarray]] = {}  # the last detection's other persons, per camera
         self._candidates: Dict[str, List[np.ndarray]] = {}  # the last detection's persons, per camera
         self._appearance: Dict[str, Appearance] = {}
@@ -147,10 +148,11 @@ class LandmarkEncoder(EncoderBackend):
         camera, stamp = frame.camera_id, frame.stamp_ns
         count = self._frames.get(camera, 0)
         self._frames[camera] = count + 1
-        tracker = self._trackers.setdefault(camera, SubjectTracker())
-        if stamp <= tracker.last_stamp_ns:  # a new sequence
+        self._trackers.setdefault(camera, SubjectTracker())
+        if stamp <= self._stamps.get(camera, -1):  # a new sequence (a bag loops, a recording restarts)
             self._new_sequence(camera)
             count = 0
+        self._stamps[camera] = stamp
         landmarks = None
         subject = self.people is not None or self.boxes is not None
         given = self.boxes is not None and self.boxes.box_for(frame) is not None
