@@ -192,3 +192,19 @@ def test_a_choice_whose_region_holds_someone_else_gives_way_to_the_next_person(m
         assert view is not None
         assert box_iou(view.body_box, [330, 200, 500, 600]) > 0.5, view.body_box
     assert encoder.notes("cam0")["persons_in_view"] == "2"
+
+
+def test_landmarks_carried_by_the_flow_get_a_shorter_warm_fit(model):
+    world, joints, skinned, cameras, _ = scene(model, 12, num_cameras=1)
+    (lm,) = synthetic_landmarks(joints, skinned, cameras, LandmarkNoise.clean(), np.random.default_rng(0))
+    estimator = LandmarkEstimator(model, warm_iterations=2, tracked_iterations=1)
+    used = []
+    fit = estimator.fitter.fit
+
+    def spy(target, init=None, iterations=None):
+        used.append((init is not None, iterations))
+        return fit(target, init=init, iterations=iterations)
+    estimator.fitter.fit = spy
+    for i, tracked in enumerate((False, False, True)):
+        estimator.estimate([ViewInput(i * 16_666_667, "cam0", "f", replace(lm, tracked=tracked))])
+    assert used == [(False, None), (True, None), (True, 1)]

@@ -49,7 +49,8 @@ class PoseLandmarks:
     the hand was not found;
     face: (468, 3) face-mesh points, x, y pixels, z pixels on the scale of x, or None;
     parts_fresh: the hand and face models looked at this image (False: they did not, so None
-    hands and face say nothing; the estimator carries the camera's last ones).
+    hands and face say nothing; the estimator carries the camera's last ones);
+    tracked: carried from the previous image by optical flow (world landmarks unchanged).
     """
 
     image_xy: np.ndarray
@@ -63,6 +64,7 @@ class PoseLandmarks:
     right_hand: Optional[np.ndarray] = None
     face: Optional[np.ndarray] = None
     parts_fresh: bool = True
+    tracked: bool = False
 
     def validated(self) -> "PoseLandmarks":
         """Checked float32 copy; raises ValueError naming the field."""
@@ -83,7 +85,8 @@ class PoseLandmarks:
             out[name] = arr
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"PoseLandmarks: image size {self.width} x {self.height}, expected positive")
-        return PoseLandmarks(**out, width=int(self.width), height=int(self.height), parts_fresh=bool(self.parts_fresh))
+        return PoseLandmarks(**out, width=int(self.width), height=int(self.height), parts_fresh=bool(self.parts_fresh),
+                             tracked=bool(self.tracked))
 
 
 def in_image(image_xy: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -102,7 +105,8 @@ def in_full_image(landmarks: PoseLandmarks, offset: np.ndarray, width: int, heig
              for name in OPTIONAL_FIELDS}
     return PoseLandmarks(image_xy=image_xy, image_z=landmarks.image_z, world=landmarks.world,
                          visibility=landmarks.visibility, presence=in_image(image_xy, width, height),
-                         width=int(width), height=int(height), parts_fresh=landmarks.parts_fresh, **parts)
+                         width=int(width), height=int(height), parts_fresh=landmarks.parts_fresh,
+                         tracked=landmarks.tracked, **parts)
 
 
 class LandmarkDetector(Protocol):

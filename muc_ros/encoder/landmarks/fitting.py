@@ -245,10 +245,12 @@ class PoseFitter:
         return FitState(state.local_rotations @ delta, state.offset + step[:, _OFFSET],
                         state.log_scale + step[:, _LOG_SCALE], state.transl + step[:, _TRANSL])
 
-    def fit(self, target: FitTarget, init: Optional[FitState] = None) -> FitResult:
-        """Fit a batch; init: warm start (same batch) or None for a cold start."""
+    def fit(self, target: FitTarget, init: Optional[FitState] = None, iterations: Optional[int] = None) -> FitResult:
+        """Fit a batch; init: warm start (same batch) or None for a cold start; iterations: instead of
+        the cold / warm count."""
         state = self.initial_state(target) if init is None else init
-        iterations = self.iterations if init is None else self.warm_iterations
+        if iterations is None:
+            iterations = self.iterations if init is None else self.warm_iterations
         final, _, posed = levenberg_marquardt(
             state.fields(),
             lambda s, jacobian: self.evaluate(FitState(*s), target, jacobian),

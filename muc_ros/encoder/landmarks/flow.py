@@ -96,4 +96,4 @@ class LandmarkFlow:
         height, width = rgb.shape[:2]
         return PoseLandmarks(image_xy=image_xy, image_z=lm.image_z, world=lm.world, visibility=visibility,
                              presence=in_image(image_xy, width, height), width=width, height=height,
-                             parts_fresh=False)
+                             parts_fresh=False, tracked=True)
