@@ -169,12 +169,11 @@ def _real_rows(first: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
                                      LANDMARK_EVERY, PARTS_EVERY)
     every_error = _loo_errors(calibrations, every_points, every_points)
     error = _loo_errors(calibrations, every_points, points)
-    cpu = _cpu_model()
     mode = (f"landmark model on every {LANDMARK_EVERY}nd image (optical flow between), hands and face on every "
             f"{LANDMARK_EVERY * PARTS_EVERY}th image")
     note = (f"real footage ../shared/real, {len(cameras)} cameras x {frames - WARM_UP} frames at 60 fps after "
             f"{WARM_UP} warm-up, video mode, subject tracked, CPU time of the process (all threads, 1 torch thread) "
-            f"per image, {cpu}, machine shared; estimates {made} (every-image mode {every_made}) of "
+            f"per image, machine shared; estimates {made} (every-image mode {every_made}) of "
             f"{len(cameras) * (frames - WARM_UP)}")
     size = f"{REAL_SIZE[1]}x{REAL_SIZE[0]}"
     rows = [
@@ -195,21 +194,6 @@ def _real_rows(first: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
                       float(fn(error)), "px", float(fn(every_error)), "every model on every image", note=accuracy)
              for stat, fn in (("median", np.median), ("90th percentile", lambda e: np.percentile(e, 90)))]
     return rows
-
-
-def _cpu_model() -> str:
-    """The CPU's model name (/proc/cpuinfo), with the cores this process may use."""
-    import os
-
-    name = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                name = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{name}, {len(os.sched_getaffinity(0))} cores"
 
 
 def run(quick: bool) -> List[BenchRow]:
