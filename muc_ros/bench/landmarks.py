@@ -159,7 +159,8 @@ def _real_rows(first: Path, frames: int, baseline_ms: float) -> List[BenchRow]:
     from muc_ros.geometry.calibration import read_calibration
 
     videos = sorted(first.parent.glob("cam*.mp4"))
-    calibrations = [c.scaled_to(*REAL_SIZE) for c in read_calibration(first.parents[1] / "calibration" / "Calib.qca.txt")]
+    calibration = first.parents[1] / "calibration" / "Calib.qca.txt"
+    calibrations = [c.scaled_to(*REAL_SIZE) for c in read_calibration(calibration)]
     cameras = [_read_frames(v, frames, REAL_SIZE) for v in videos]
     frames = min(len(c) for c in cameras)
     cameras = [c[:frames] for c in cameras]

@@ -52,10 +52,10 @@ class LandmarkEncoder(EncoderBackend):
     of tracking the person from frame to frame. In video mode, landmark_every: the landmark model
     runs on every n-th image of a camera, its landmarks are carried to the images between by
     optical flow (flow.py; the model runs whenever the flow loses the body, and the flow stands in
-    for a run of the model that found nobody, or only someone else); parts_every: the hand
-    and face models run on every n-th run of the landmark model, the estimator carries the last
-    hands and face between (1 and 1: every model on every image). warm_start: start each camera's fits (body, hands,
-    face) from its previous frame's solution. solution: "holistic" (pose, hands and face mesh,
+    for a run of the model that found nobody, or only someone else); parts_every: the hand and
+    face models run on every n-th run of the landmark model, the estimator carries the last hands
+    and face between (1 and 1: every model on every image). warm_start: start each camera's fits
+    (body, hands, face) from its previous frame's solution. solution: "holistic" (pose, hands and face mesh,
     default) or "pose" (the body alone, ~10 ms faster; hands and face neutral). detector: any
     LandmarkDetector (default MediaPipeDetector(solution)).
 

@@ -85,8 +85,8 @@ class PoseLandmarks:
             out[name] = arr
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"PoseLandmarks: image size {self.width} x {self.height}, expected positive")
-        return PoseLandmarks(**out, width=int(self.width), height=int(self.height), parts_fresh=bool(self.parts_fresh),
-                             tracked=bool(self.tracked))
+        return PoseLandmarks(**out, width=int(self.width), height=int(self.height),
+                             parts_fresh=bool(self.parts_fresh), tracked=bool(self.tracked))
 
 
 def in_image(image_xy: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -96,8 +96,8 @@ def in_image(image_xy: np.ndarray, width: int, height: int) -> np.ndarray:
 
 
 def in_full_image(landmarks: PoseLandmarks, offset: np.ndarray, width: int, height: int) -> PoseLandmarks:
-    """Landmarks found in a crop whose top-left corner is at `offset` (x, y) pixels, in the pixels of the whole `width` x `height` image (depths
-    and world coordinates do not change)."""
+    """Landmarks found in a crop whose top-left corner is at `offset` (x, y) pixels, in the pixels of
+    the whole `width` x `height` image (depths and world coordinates do not change)."""
     shift = np.asarray(offset, np.float32).reshape(2)
     shift3 = np.array([shift[0], shift[1], 0.0], np.float32)
     image_xy = landmarks.image_xy + shift
@@ -169,11 +169,12 @@ HOLISTIC_OUTPUTS = ["pose_landmarks", "pose_world_landmarks", "left_hand_landmar
 class MediaPipeDetector:
     """A MediaPipe solution, one instance per camera.
 
-    solution: "holistic" (default) = mediapipe.solutions.holistic's models (HOLISTIC_GRAPH): pose,
-    and, on the images detect() is asked for them (parts=True), both hands and the face mesh; the hands come from the hand landmark model run on crops around the pose's
-    wrists (no palm detector, so a hand is found where the pose puts it), the face mesh is the
-    468-point one (refine_face_landmarks off: the iris refinement costs ~15 ms and the fit does not
-    use the irises). "pose" = mediapipe.solutions.pose: the pose alone, hands and face None.
+    solution: "holistic" (default) = mediapipe.solutions.holistic's models (HOLISTIC_GRAPH): the
+    pose, and on the images detect() is asked for them (parts=True) both hands and the face mesh;
+    the hands come from the hand landmark model run on crops around the pose's wrists (no palm
+    detector, so a hand is found where the pose puts it), the face mesh is the 468-point one
+    (refine_face_landmarks off: the iris refinement costs ~15 ms and the fit does not use the
+    irises). "pose" = mediapipe.solutions.pose: the pose alone, hands and face None.
     static_image_mode: detect the person in every image (deterministic per image) instead of
     tracking from the previous frame (faster on video). Holistic keeps the face region of the
     previous call even in static mode (the same image twice gave face meshes up to 3.6 px apart

@@ -33,7 +33,7 @@ from muc_ros.geometry.rotations import matrix_to_axis_angle
 from muc_ros.geometry.types import SmplxParams, ViewEstimate
 
 ENCODER_NAME = "landmarks"
-ENCODER_VERSION = f"holistic+lm-fit-2/{__version__}"
+ENCODER_VERSION = f"holistic+lm-fit-3/{__version__}"  # 3: video-mode cadence, 2 warm iterations
 BODY_BOX_MARGIN = 1.2
 FACE_BOX_MARGIN = 1.5  # around the pose's face landmarks
 HAND_BOX_MARGIN = 2.0  # around the pose's wrist and knuckles
