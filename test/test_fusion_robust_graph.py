@@ -86,6 +86,7 @@ def test_bag_play_loop_into_the_live_node_fuses_every_pass(tmp_path, ros_domain_
     bodies = [r for r in records if "camera_ids" in r]
     first = bodies[0]["receive_ns"]
     in_ten_seconds = [b for b in bodies if b["receive_ns"] < first + 10 * S]
+    print(f"bag play --loop: {len(in_ten_seconds)} fused bodies in 10 s of a looped 2 s bag")
     assert len(in_ten_seconds) >= 40, f"{len(in_ten_seconds)} fused bodies in 10 s of a looped 2 s bag"
     output = _last_status(records, "output")
     assert int(output["time_jumps"]) >= 3 and "went back" in output["last_time_jump"], output
