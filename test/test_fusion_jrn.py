@@ -3,6 +3,7 @@
 import torch
 
 from muc_ros.fusion.jrn import JointReweighting
+from muc_ros.fusion.mixing import mix_rotations
 from muc_ros.train.losses import jrn_loss, jrn_target
 
 TASK, HAND = (31, 32), (2, 32)
@@ -104,3 +105,57 @@ def test_jrn_loss_is_zero_at_the_target_and_positive_elsewhere():
     weights = torch.cat([target, torch.full((2, 3, 31), 1 / 3)], -1)
     assert float(jrn_loss(weights, joints, mask)) < 1e-6
     assert float(jrn_loss(torch.full((2, 3, 52), 1 / 3), joints, mask)) > 1e-4
+
+
+def test_consensus_jrn_keeps_the_mask_one_view_and_order_properties():
+    torch.manual_seed(9)
+    jrn = JointReweighting(TASK, HAND, consensus=True)
+    task, hand, cam, pose = _inputs(b=2, v=5)
+    mask = torch.tensor([[True, True, True, True, False], [True, False, False, False, False]])
+    out = jrn(task, hand, cam, pose, mask)
+    assert torch.allclose(out.weights.sum(1), torch.ones(2, 52), atol=1e-6) and torch.all(out.weights[~mask] == 0)
+    assert torch.equal(out.pose[1], pose[1, 0])  # one view: exactly that view
+    pose2, task2 = pose.clone(), task.clone()
+    pose2[0, 4] += 3.0  # a masked view's pose and tokens must not matter, consensus included
+    task2[0, 4] += 3.0
+    assert torch.allclose(jrn(task2, hand, cam, pose2, mask).pose[0], out.pose[0], atol=1e-5)
+    perm = torch.tensor([3, 1, 0, 2, 4])
+    permuted = jrn(task[:, perm], hand[:, perm], cam[:, perm], pose[:, perm], mask[:, perm])
+    assert torch.allclose(permuted.pose[0], out.pose[0], atol=1e-4)
+
+
+def test_consensus_jrn_mirrors_a_flipped_view_back_and_drops_an_outlier():
+    from muc_ros.fusion.symmetry import mirror_pose
+
+    torch.manual_seed(10)
+    jrn = JointReweighting(TASK, HAND, consensus=True)
+    task, hand, cam, _ = _inputs(b=1, v=5)
+    truth = torch.randn(1, 52, 3) * 0.4
+    pose = truth[:, None].repeat(1, 5, 1, 1) + torch.randn(1, 5, 52, 3) * 0.03
+    pose[0, 1] = mirror_pose(pose[0, 1])
+    pose[0, 4] = torch.randn(52, 3) * 1.5
+    with torch.no_grad():
+        out = jrn(task, hand, cam, pose, torch.ones(1, 5, dtype=torch.bool))
+    assert out.flipped.tolist() == [[False, True, False, False, False]]
+    assert out.outlier.tolist() == [[False, False, False, False, True]]
+    assert torch.all(out.weights[0, 4] == 0) and out.mask.tolist() == [[True, True, True, True, False]]
+    from muc_ros.geometry.rotations import geodesic_angle
+
+    assert float(geodesic_angle(out.pose, truth).mean()) < 0.1  # an untrained JRN still fuses the right views
+
+
+def test_reweighting_pulls_weight_away_from_the_view_that_disagrees_and_keeps_one_view_exact():
+    torch.manual_seed(11)
+    jrn = JointReweighting(TASK, HAND, robust_iterations=3)
+    truth = torch.randn(2, 1, 52, 3) * 0.3
+    pose = truth.repeat(1, 3, 1, 1) + torch.randn(2, 3, 52, 3) * 0.02
+    pose[:, 2] += 0.8  # one view off on every joint, same priors
+    prior = torch.full((2, 3, 52), 1.0 / 3.0)
+    weights, fused = jrn.reweight(pose, prior, mix_rotations(pose, prior), "axis_angle")
+    assert torch.all(weights[:, 2] < 0.1) and torch.allclose(weights.sum(1), torch.ones(2, 52), atol=1e-5)
+    from muc_ros.geometry.rotations import geodesic_angle
+
+    assert float(geodesic_angle(fused, truth[:, 0]).mean()) < 0.1
+    task, hand, cam, p = _inputs(b=1, v=3)
+    one = jrn(task, hand, cam, p, torch.tensor([[False, True, False]]))
+    assert torch.equal(one.pose[0], p[0, 1]) and torch.all(one.weights[0, [0, 2]] == 0)

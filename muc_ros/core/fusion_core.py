@@ -268,6 +268,19 @@ class FusionCore:
         if len(self._queue) >= self.batch_size:
             self.flush(wait=False)
 
+    def _count_view_checks(self, out: Any, stamp: int) -> None:
+        """Views the pipeline left out (by reason) or mirrored back: counted, outliers warned (throttled)."""
+        masked = getattr(out, "masked", {}) or {}
+        for reason in masked.values():
+            self.stats.count(f"views_masked_{reason}")
+        outliers = sorted(c for c, r in masked.items() if r == "outlier")
+        if outliers:
+            self.warn("outlier_view", f"set at {stamp} ns: view(s) {', '.join(outliers)} left out, every body joint "
+                                      "disagreed with the other views")
+        flipped = getattr(out, "flipped", []) or []
+        if flipped:
+            self.stats.count("views_flipped", len(flipped))
+
     def _emit(self, done: _Completed, out: Any, fuse_ms: float) -> None:
         """Smooth one fused set and hand body, mesh and markers (when due) to the sink.
 
@@ -284,6 +297,7 @@ class FusionCore:
         self.stats.latency(latency_ms)
         self.stats.count("sets_fused")
         self.stats.count(f"sets_with_{len(done.synced.items)}_views")
+        self._count_view_checks(out, stamp)
         if done.synced.partial:
             self.stats.count("partial_sets")
         if self.emit_clock is not None:

@@ -19,7 +19,7 @@ Where one view is valid every baseline returns that view's values exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict
+from typing import Dict, Optional
 
 import torch
 
@@ -37,7 +37,9 @@ _MIN_CONFIDENCE = 1e-3
 @dataclass
 class BatchFusion:
     """Fused parameters of a batch (tensors): pose (B,52,3) rad, betas (B,NB), expression (B,NE) and
-    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE), normalised over the views."""
+    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE), normalised over the views;
+    flipped (B,V) views mirrored back and outlier (B,V) views left out by the JRN's consensus check
+    (None: no such check ran)."""
 
     pose: torch.Tensor
     betas: torch.Tensor
@@ -45,6 +47,8 @@ class BatchFusion:
     joint_weights: torch.Tensor
     betas_weights: torch.Tensor
     expression_weights: torch.Tensor
+    flipped: Optional[torch.Tensor] = None
+    outlier: Optional[torch.Tensor] = None
 
 
 def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:

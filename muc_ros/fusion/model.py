@@ -49,6 +49,8 @@ class ModelConfig:
     srn_hidden: int = 512
     num_betas: int = 10
     num_expression: int = 10
+    consensus: bool = True  # JRN reads the views' agreement (fusion/consensus.py); False in older checkpoints
+    robust_iterations: int = 3  # JRN's reweighting steps around the fused rotation; 0 in older checkpoints
 
     @classmethod
     def from_dict(cls, values: Dict[str, Any]) -> "ModelConfig":
@@ -69,7 +71,8 @@ class MucFusion(nn.Module):
     def __init__(self, config: ModelConfig):
         super().__init__()
         self.config = config
-        self.jrn = JointReweighting(config.task_tokens, config.hand_tokens, config.jrn_hidden, config.jrn_embed)
+        self.jrn = JointReweighting(config.task_tokens, config.hand_tokens, config.jrn_hidden, config.jrn_embed,
+                                    config.consensus, config.robust_iterations)
         self.srn = SurfaceReweighting(config.task_tokens, config.srn_map_size, config.num_betas, config.num_expression,
                                       config.srn_channels, config.srn_hidden)
 
@@ -118,7 +121,8 @@ def load_model(path: Optional[str] = None, expected_token_shapes: Optional[Dict[
                encoder_name: str = "the encoder") -> Tuple[MucFusion, Dict[str, Any]]:
     """(model in eval mode, checkpoint dict). Refuses token shapes that differ from the encoder's."""
     blob = read_checkpoint(path)
-    config = ModelConfig.from_dict(blob["model_config"])
+    # checkpoints written before the consensus cues and the reweighting existed have no such keys
+    config = ModelConfig.from_dict({"consensus": False, "robust_iterations": 0, **blob["model_config"]})
     model = MucFusion(config)
     if expected_token_shapes is not None:
         check_token_shapes(model.token_shapes, expected_token_shapes, path or DEFAULT_CHECKPOINT, encoder_name)

@@ -17,7 +17,11 @@ Root orientation, translation and eye poses are not fused (the cameras are uncal
 are the reference view's. If the reference camera is not among the valid views, the first valid
 view in camera-id order serves as reference and FusedBody.reference_camera_id / frame_id say so.
 Views with NaN / Inf or wrong sizes are dropped and listed in FusionOutput.masked; no valid view
-raises InvalidInput (reason "no_valid_view").
+raises InvalidInput (reason "no_valid_view"). With three or more views, a checkpoint with consensus
+cues (the shipped ones) also compares the views with each other (consensus.py): a view whose
+every body joint disagrees with the others is left out and listed in masked as "outlier" (the
+reference moves to the first remaining view, as for a missing one), and a view whose mirror image
+agrees better with the others is mirrored back before weighting and listed in FusionOutput.flipped.
 """
 
 from __future__ import annotations
@@ -45,13 +49,15 @@ PIPELINE_MODES = BASELINES + NETWORK_MODES
 @dataclass
 class FusionOutput:
     """body: FusedBody; vertices (V, 3) float32 m; joints (J, 3) float32 m; faces (F, 3) int64;
-    masked: camera_id -> reason for each dropped view."""
+    masked: camera_id -> reason for each dropped view ("outlier": its every body joint disagreed with
+    the other views); flipped: camera ids of the views whose left and right were swapped back."""
 
     body: FusedBody
     vertices: np.ndarray
     joints: np.ndarray
     faces: np.ndarray
     masked: Dict[str, str] = field(default_factory=dict)
+    flipped: List[str] = field(default_factory=list)
 
 
 @dataclass
@@ -84,6 +90,9 @@ def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Di
     mask = data["mask"]
     jrn = model.jrn(data["task_tokens"], data["hand_tokens"], data["camera"], data["pose"], mask, mixing)
     jw, pose = jrn.weights, jrn.pose
+    flipped = outlier = None
+    if model.jrn.consensus:
+        flipped, outlier, mask = jrn.flipped, jrn.outlier, jrn.mask
     if mode == "jrn+srn":
         srn = model.srn(maps.views(pose, data["betas"], data["expression"], mask), data["task_tokens"], data["camera"],
                         data["betas"], data["expression"], mask)
@@ -91,7 +100,7 @@ def fuse_batch(model: Optional[MucFusion], maps: Optional[SurfaceMaps], data: Di
     else:
         bw, ew = uniform_weights(mask, data["betas"].shape[-1]), uniform_weights(mask, data["expression"].shape[-1])
         betas, expression = mix_vectors(data["betas"], bw), mix_vectors(data["expression"], ew)
-    return BatchFusion(pose, betas, expression, jw, bw, ew)
+    return BatchFusion(pose, betas, expression, jw, bw, ew, flipped, outlier)
 
 
 class FusionPipeline:
@@ -190,26 +199,44 @@ class FusionPipeline:
         t0 = time.perf_counter()
         with torch.no_grad():
             fused = fuse_batch(self.model, self.maps, self._stack(sets), self.mode, self.mixing)
-            params = [self._fused_params(s.reference, fused, b) for b, s in enumerate(sets)]
+            used = [self._used_views(s, fused, b) for b, s in enumerate(sets)]
+            references = [self._reference(s, [s.views[k] for k in keep]) for s, keep in zip(sets, used)]
+            params = [self._fused_params(ref, fused, b) for b, ref in enumerate(references)]
             bodies = [run_body(self.body_model, params[i:i + BODY_CHUNK]) for i in range(0, len(params), BODY_CHUNK)]
         vertices = torch.cat([o.vertices for o in bodies]).float().numpy()
         joints = torch.cat([o.joints for o in bodies]).float().numpy()
         share_ms = (time.perf_counter() - t0) * 1e3 / len(sets)
         outputs = []
-        for b, s in enumerate(sets):
-            n = len(s.views)
+        for b, (s, keep, ref) in enumerate(zip(sets, used, references)):
+            masked = dict(s.masked)
+            masked.update({v.camera_id: "outlier" for k, v in enumerate(s.views) if k not in keep})
+            flipped = [] if fused.flipped is None else [s.views[k].camera_id for k in keep if bool(fused.flipped[b, k])]
             body = FusedBody(
-                stamp_ns=s.stamp_ns, frame_id=s.reference.frame_id, params=params[b],
-                reference_camera_id=s.reference.camera_id, camera_ids=[v.camera_id for v in s.views],
-                view_stamps_ns=[v.stamp_ns for v in s.views],
-                joint_weights=fused.joint_weights[b, :n].numpy().astype(np.float32),
-                betas_weights=fused.betas_weights[b, :n].numpy().astype(np.float32),
-                expression_weights=fused.expression_weights[b, :n].numpy().astype(np.float32),
+                stamp_ns=s.stamp_ns, frame_id=ref.frame_id, params=params[b],
+                reference_camera_id=ref.camera_id, camera_ids=[s.views[k].camera_id for k in keep],
+                view_stamps_ns=[s.views[k].stamp_ns for k in keep],
+                joint_weights=fused.joint_weights[b, keep].numpy().astype(np.float32),
+                betas_weights=fused.betas_weights[b, keep].numpy().astype(np.float32),
+                expression_weights=fused.expression_weights[b, keep].numpy().astype(np.float32),
                 fusion_mode=self.mode, latency_ms=s.check_ms + share_ms,
             )
             outputs.append(FusionOutput(body=body, vertices=vertices[b], joints=joints[b], faces=self._faces,
-                                        masked=dict(s.masked)))
+                                        masked=masked, flipped=flipped))
         return outputs
+
+    @staticmethod
+    def _used_views(s: PreparedSet, fused: BatchFusion, b: int) -> List[int]:
+        """Indices (into s.views) of the views the fusion weighted: all but the JRN's outliers."""
+        if fused.outlier is None:
+            return list(range(len(s.views)))
+        return [k for k in range(len(s.views)) if not bool(fused.outlier[b, k])]
+
+    @staticmethod
+    def _reference(s: PreparedSet, used: List[ViewEstimate]) -> ViewEstimate:
+        """The prepared reference, unless it was an outlier: then the first used view in camera-id order."""
+        if any(v is s.reference for v in used):
+            return s.reference
+        return min(used, key=lambda v: v.camera_id)
 
     @staticmethod
     def _fused_params(ref: ViewEstimate, fused: BatchFusion, b: int) -> SmplxParams:
