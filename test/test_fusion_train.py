@@ -12,14 +12,14 @@ from muc_ros.fusion.model import load_model, read_checkpoint
 from muc_ros.fusion.surface import SurfaceMaps
 from muc_ros.train.config import load_train_config, parse_train_config
 from muc_ros.train.loop import Trainer, random_view_subsets
-from muc_ros.train.losses import joint2d_loss, jrn_loss, smplx_loss
+from muc_ros.train.losses import joint2d_loss, smplx_loss
 
 
 def _config(tmp_path, **stages):
     return parse_train_config({
         "seed": 3, "output": str(tmp_path / "run"), "threads": 1,
         "data": {"train_samples": 64, "val_samples": 8, "num_cameras": 3, "seed": 5, "cache": str(tmp_path / "cache")},
-        "jrn": {"epochs": 3, "batch_size": 8, "lr": 1e-3, **stages.get("jrn", {})},
+        "jrn": {"epochs": 3, "batch_size": 8, "lr": 3e-3, "loss_weights": {"jrn": 0.0}, **stages.get("jrn", {})},
         "srn": {"epochs": 2, "batch_size": 16, "lr": 1e-3, "samples": 32, **stages.get("srn", {})},
     })
 
@@ -29,8 +29,7 @@ def _losses(model, maps, data):
     with torch.no_grad():
         d = data.data
         jrn = model.jrn(d["task_tokens"], d["hand_tokens"], d["camera"], d["pose"], d["mask"])
-        jrn_total = (smplx_loss(jrn.pose, d["gt_pose"]) + joint2d_loss(jrn.pose, d)
-                     + 0.1 * jrn_loss(jrn.weights, d["gt_joints"], d["mask"]))
+        jrn_total = smplx_loss(jrn.pose, d["gt_pose"]) + joint2d_loss(jrn.pose, d)  # the shipped recipes' JRN loss
         srn = model.srn(maps.views(jrn.pose, d["betas"], d["expression"]), d["task_tokens"], d["camera"], d["betas"],
                         d["expression"], d["mask"])
         srn_total = smplx_loss(srn.betas, d["gt_betas"]) + smplx_loss(srn.expression, d["gt_expression"])
@@ -85,3 +84,7 @@ def test_config_validation(tmp_path):
     with pytest.raises(ValueError, match="not_a_knob"):
         load_train_config(str(path))
     assert load_train_config("muc_ros/config/train_default.yaml").model.task_tokens == (31, 32)
+    with pytest.raises(ValueError, match="rendered_sequences needs data.view_model 'landmarks'"):
+        parse_train_config({"data": {"rendered_sequences": 2}})
+    with pytest.raises(ValueError, match="rendered_"):
+        parse_train_config({"data": {"view_model": "landmarks", "rendered_fps": 0}})

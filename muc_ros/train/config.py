@@ -32,6 +32,12 @@ class DataConfig:
     val_bags: List[str] = field(default_factory=list)
     noise: Dict[str, float] = field(default_factory=dict)
     view_model: str = "simulated"  # simulator views: "simulated" (sim/views.py) | "landmarks" (sim/landmark_views.py)
+    # landmarks only: add sequences rendered and run through the real landmark encoder (sim/rendered_views.py)
+    rendered_sequences: int = 0
+    rendered_val_sequences: int = 0
+    rendered_seconds: float = 4.0
+    rendered_fps: float = 10.0
+    rendered_max_side: int = 640
 
 
 VIEW_MODELS = ("simulated", "landmarks")
@@ -102,6 +108,15 @@ def parse_train_config(values: Dict[str, Any], where: str = "train config") -> T
         raise ValueError(f"{where}: data.source is 'bags' but data.train_bags is empty")
     if config.data.view_model not in VIEW_MODELS:
         raise ValueError(f"{where}: data.view_model must be one of {', '.join(VIEW_MODELS)}, got {config.data.view_model!r}")
+    d = config.data
+    if min(d.rendered_sequences, d.rendered_val_sequences) < 0 or d.rendered_seconds <= 0 or d.rendered_fps <= 0 \
+            or d.rendered_max_side < 64:
+        raise ValueError(f"{where}: data.rendered_*: need sequences >= 0, seconds > 0, fps > 0, max_side >= 64; got "
+                         f"{d.rendered_sequences}, {d.rendered_val_sequences}, {d.rendered_seconds}, {d.rendered_fps}, "
+                         f"{d.rendered_max_side}")
+    if (d.rendered_sequences or d.rendered_val_sequences) and d.view_model != "landmarks":
+        raise ValueError(f"{where}: data.rendered_sequences needs data.view_model 'landmarks' (the images go through "
+                         f"the landmark encoder), got {d.view_model!r}")
     if config.data.view_model == "landmarks":
         from muc_ros.sim.landmark_views import LandmarkNoise
 

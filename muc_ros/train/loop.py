@@ -130,7 +130,21 @@ class Trainer:
         if tuple(self.model.token_shapes["task_tokens"]) != tuple(want["task_tokens"]) or \
                 tuple(self.model.token_shapes["hand_tokens"]) != tuple(want["hand_tokens"]):
             raise ValueError(f"model token shapes {self.model.token_shapes} differ from the {d.view_model} view model's {want}")
-        return (self._simulated(d.train_samples, d.seed, "train"), self._simulated(d.val_samples, d.seed + 1000, "val"))
+        train, val = self._simulated(d.train_samples, d.seed, "train"), self._simulated(d.val_samples, d.seed + 1000, "val")
+        if d.rendered_sequences:
+            train = FusionTensors.concat([train, self._rendered(d.rendered_sequences, d.seed)])
+        if d.rendered_val_sequences:
+            val = FusionTensors.concat([val, self._rendered(d.rendered_val_sequences, d.seed + 1000)])
+        return train, val
+
+    def _rendered(self, sequences: int, seed: int) -> FusionTensors:
+        """Rendered sequences through the landmark encoder (sim/rendered_views.py), cached per sequence."""
+        from muc_ros.sim.rendered_views import rendered_tensors
+
+        d = self.config.data
+        return rendered_tensors(self.body, sequences, d.num_cameras, d.rendered_seconds, d.rendered_fps, seed,
+                                self.model.token_shapes, cache=d.cache, max_side=d.rendered_max_side,
+                                progress=self.progress)
 
     # ----------------------------------------------------------------------------------- stages
     def _jrn_losses(self, data: Dict[str, torch.Tensor], mask: torch.Tensor) -> Dict[str, torch.Tensor]:
