@@ -255,20 +255,15 @@ def markdown(results: RealResults, info: Dict[str, object]) -> str:
     return "\n".join(lines) + "\n"
 
 
-#: the methods scored on real footage: (label, fusion mode, mixing)
-REAL_METHODS = (("average", "average", "axis_angle"), ("chordal mean", "average", "so3"),
-                ("jrn", "jrn", "axis_angle"), ("jrn+srn", "jrn+srn", "axis_angle"))
-
-
 def real_pipelines(body_model, checkpoint: Optional[str] = None) -> Dict[str, object]:
-    """label -> FusionPipeline of every REAL_METHODS entry, networks from `checkpoint` (default: the
-    one shipped for the landmark encoder)."""
+    """Fusion mode -> FusionPipeline for every baseline without learning and both networks (from
+    `checkpoint`, default: the one shipped for the landmark encoder)."""
     from muc_ros.encoder.landmarks.tokens import token_shapes
-    from muc_ros.fusion.pipeline import FusionPipeline
+    from muc_ros.fusion.pipeline import PIPELINE_MODES, FusionPipeline
 
-    return {label: FusionPipeline.create(checkpoint=checkpoint, mode=mode, mixing=mixing, body_model=body_model,
-                                         encoder_token_shapes=token_shapes(), encoder_name="landmarks")
-            for label, mode, mixing in REAL_METHODS}
+    return {mode: FusionPipeline.create(checkpoint=checkpoint, mode=mode, body_model=body_model,
+                                        encoder_token_shapes=token_shapes(), encoder_name="landmarks")
+            for mode in PIPELINE_MODES}
 
 
 def write_real_report(results: RealResults, info: Dict[str, object], out: "str | Path") -> Dict[str, str]:
