@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from muc_ros.cli.options import add_threads_option, positive_int, set_threads
+from muc_ros.eval.view_sets import VIEW_SETS
 
 _EPILOG = """\
 examples:
@@ -155,7 +156,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cameras", type=int, default=4, help="largest number of cameras in the table (default 4)")
     p.add_argument("--mixing", choices=("axis_angle", "so3"), default="axis_angle",
                    help="rotation mixing of the main rows (default axis_angle; the other one gets its own row)")
-    p.add_argument("--views", choices=("simulated", "landmarks", "rendered"), default="simulated",
+    p.add_argument("--views", choices=VIEW_SETS, default="simulated",
                    help="test views: the simulated encoder's (default), the landmark view model's, or rendered images "
                         "through the real landmark encoder (the last two score the landmarks checkpoint by default)")
     p.add_argument("--sequences", type=positive_int, default=10,

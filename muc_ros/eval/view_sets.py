@@ -12,13 +12,12 @@ scores 1..cameras views of the same samples). Both are cached like the simulated
 from __future__ import annotations
 
 import os
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
-from muc_ros.fusion.data import FusionTensors
+if TYPE_CHECKING:  # torch stays out of `muc-ros eval --help`
+    from muc_ros.fusion.data import FusionTensors
 
 VIEW_SETS = ("simulated", "landmarks", "rendered")
-RENDERED_SECONDS = 4.0
-RENDERED_FPS = 10.0
 
 
 def complete_samples(data: FusionTensors, cameras: int) -> FusionTensors:
@@ -31,7 +30,7 @@ def landmark_test_set(body_model, samples: int, cameras: int, seed: int, cache: 
                       progress: bool = False) -> FusionTensors:
     """`samples` landmark-view-model samples of `cameras` cameras, those with every view found."""
     from muc_ros.encoder.landmarks.tokens import token_shapes
-    from muc_ros.fusion.data import tensors_from_samples
+    from muc_ros.fusion.data import FusionTensors, tensors_from_samples
     from muc_ros.sim.dataset import generate_samples
     from muc_ros.sim.landmark_views import LandmarkViewModel
 
@@ -50,12 +49,12 @@ def landmark_test_set(body_model, samples: int, cameras: int, seed: int, cache: 
 
 def rendered_test_set(body_model, sequences: int, cameras: int, seed: int, cache: Optional[str] = None,
                       progress: bool = False) -> FusionTensors:
-    """Every frame of `sequences` rendered sequences (RENDERED_SECONDS at RENDERED_FPS) in which the
-    landmark encoder found the person in all `cameras` views."""
+    """Every frame of `sequences` rendered sequences (the training recipe's length, rate and image
+    size) in which the landmark encoder found the person in all `cameras` views."""
     from muc_ros.encoder.landmarks.tokens import token_shapes
-    from muc_ros.sim.rendered_views import rendered_tensors
+    from muc_ros.sim.rendered_views import DEFAULT_FPS, DEFAULT_SECONDS, rendered_tensors
 
-    data = rendered_tensors(body_model, sequences, cameras, RENDERED_SECONDS, RENDERED_FPS, seed, token_shapes(),
+    data = rendered_tensors(body_model, sequences, cameras, DEFAULT_SECONDS, DEFAULT_FPS, seed, token_shapes(),
                             cache=cache, progress=progress)
     out = complete_samples(data, cameras)
     if len(out) == 0:

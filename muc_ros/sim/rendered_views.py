@@ -24,9 +24,14 @@ from muc_ros.geometry.types import BodyGroundTruth, ImageFrame, ViewEstimate
 
 #: stamps of sequence k start at k * SEQUENCE_SPACING_NS (disjoint sequences, increasing stamps)
 SEQUENCE_SPACING_NS = 10**12
+#: defaults of the training recipe and the evaluation: 4 s sequences at 10 fps, images at most 480
+#: pixels on their long side (MediaPipe's detector and landmark models run at 224-256 pixels)
+DEFAULT_SECONDS = 4.0
+DEFAULT_FPS = 10.0
+DEFAULT_MAX_SIDE = 480
 
 
-def scaled_camera(camera: Camera, max_side: int) -> Camera:
+def scaled_camera(camera: Camera, max_side: int = DEFAULT_MAX_SIDE) -> Camera:
     """The camera with its image scaled down so that its long side is at most max_side pixels."""
     scale = min(1.0, max_side / max(camera.width, camera.height))
     if scale == 1.0:
@@ -43,7 +48,7 @@ def _default_encoder(body_model, intrinsics):
 
 
 def sequence_pairs(body_model, index: int, num_cameras: int, seconds: float, fps: float, seed: int,
-                   max_side: int = 640, encoder_factory=None, bar=None
+                   max_side: int = DEFAULT_MAX_SIDE, encoder_factory=None, bar=None
                    ) -> Iterator[Tuple[List[ViewEstimate], BodyGroundTruth]]:
     """(views, ground truth) of every frame of rendered sequence `index` (module docstring), whose
     motion, shape and rig come from seed (seed, index). encoder_factory(body_model, intrinsics) -> an
@@ -75,7 +80,7 @@ def sequence_pairs(body_model, index: int, num_cameras: int, seconds: float, fps
 
 
 def rendered_tensors(body_model, sequences: int, num_cameras: int, seconds: float, fps: float, seed: int,
-                     token_shapes, cache: Optional[str] = None, max_side: int = 640, progress: bool = False,
+                     token_shapes, cache: Optional[str] = None, max_side: int = DEFAULT_MAX_SIDE, progress: bool = False,
                      encoder_factory=None):
     """FusionTensors of `sequences` rendered sequences (num_cameras view slots), each sequence cached
     in `cache` on its own (a long generation can stop and go on where it stopped)."""

@@ -37,7 +37,7 @@ class DataConfig:
     rendered_val_sequences: int = 0
     rendered_seconds: float = 4.0
     rendered_fps: float = 10.0
-    rendered_max_side: int = 640
+    rendered_max_side: int = 480
 
 
 VIEW_MODELS = ("simulated", "landmarks")
