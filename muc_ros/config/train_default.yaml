@@ -20,6 +20,8 @@ model:
   task_tokens: [31, 32]      # must match the encoder (the simulated one: 31 x 32, hands 2 x 32)
   hand_tokens: [2, 32]
   jrn_hidden: 128
+  consensus: true            # the views' agreement as JRN cues, flips undone, outliers masked (fusion/consensus.py)
+  robust_iterations: 3       # reweighting around the fused rotation, learnt residual scale per joint (fusion/jrn.py)
   srn_map_size: 32
   srn_channels: [16, 32, 64]   # U-Net widths: ~1.2 M SRN parameters, a few ms per view on a CPU
   srn_hidden: 512
@@ -31,7 +33,9 @@ jrn:
   epochs: 15
   batch_size: 128
   lr: 1.0e-3
-  loss_weights: {smplx: 1.0, joint2d: 1.0, jrn: 0.1}
+  # L_JRN (KL to the inverse-depth target) is off: on the simulator it cost the fused pose ~2 mm
+  # (validation joint error 31.9 with it at weight 0.1, 29.8 without, both after 8 JRN epochs)
+  loss_weights: {smplx: 1.0, joint2d: 1.0, jrn: 0.0}
 
 srn:
   epochs: 5
