@@ -155,3 +155,26 @@ def test_the_shipped_checkpoint_fits_the_simulated_encoder(body):
     pipe = FusionPipeline.create(body_model=body, encoder_token_shapes=token_shapes(), encoder_name="simulated")
     assert pipe.checkpoint_path == DEFAULT_CHECKPOINT
     assert pipe.expected_token_shapes == token_shapes()
+
+
+def test_a_view_that_disagrees_everywhere_is_reported_as_an_outlier_not_averaged(pipe, views):
+    from muc_ros.fusion.symmetry import mirror_pose
+
+    rng = np.random.default_rng(3)
+    wrong = dataclasses.replace(views[0], params=dataclasses.replace(
+        views[0].params, body_pose=rng.normal(0.0, 1.5, 63).astype(np.float32)))
+    out = pipe.fuse([wrong, *views[1:]], "cam0", 0)
+    assert out.masked == {"cam0": "outlier"}
+    assert out.body.camera_ids == ["cam1", "cam2", "cam3"] and out.body.joint_weights.shape == (3, 52)
+    assert out.body.reference_camera_id == "cam1" and out.body.frame_id == views[1].frame_id  # the reference moved
+    pose = views[2].params.body_pose.reshape(21, 3)
+    turned = np.concatenate([pose, views[2].params.left_hand_pose.reshape(15, 3),
+                             views[2].params.right_hand_pose.reshape(15, 3), views[2].params.jaw_pose[None]])
+    mirrored = mirror_pose(torch.as_tensor(turned)).numpy()
+    flipped = dataclasses.replace(views[2], params=dataclasses.replace(
+        views[2].params, body_pose=mirrored[:21].reshape(-1), left_hand_pose=mirrored[21:36].reshape(-1),
+        right_hand_pose=mirrored[36:51].reshape(-1), jaw_pose=mirrored[51]))
+    out = pipe.fuse([views[0], views[1], flipped, views[3]], "cam0", 0)
+    assert out.flipped == ["cam2"] and not out.masked
+    two = pipe.fuse([wrong, views[1]], "cam0", 0)  # no consensus with two views: both fused
+    assert not two.masked and two.body.camera_ids == ["cam0", "cam1"]

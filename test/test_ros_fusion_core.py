@@ -271,3 +271,23 @@ def test_batching_needs_a_batching_pipeline():
         make_core(pipeline=BatchingFakePipeline(), batch_size=0)
     with pytest.raises(ValueError, match="fusion_workers: got 2, expected 1, or more with batch_size > 1"):
         make_core(pipeline=BatchingFakePipeline(), fusion_workers=2)
+
+
+class OutlierFakePipeline(FakePipeline):
+    """Reports cam3 as an outlier and cam1 as mirrored back in every set that has them."""
+
+    def fuse(self, views, reference_camera_id, stamp_ns):
+        out = super().fuse([v for v in views if v.camera_id != "cam3"], reference_camera_id, stamp_ns)
+        ids = [v.camera_id for v in views]
+        out.masked = {"cam3": "outlier"} if "cam3" in ids else {}
+        out.flipped = ["cam1"] if "cam1" in ids else []
+        return out
+
+
+def test_outlier_and_mirrored_views_are_counted_and_outliers_warned():
+    core, sink, _, warnings = make_core(OutlierFakePipeline())
+    feed_frames(core, 10)
+    counters = core.stats.counters
+    assert counters["sets_fused"] == 10 and counters["views_masked_outlier"] == 10 and counters["views_flipped"] == 10
+    assert all("cam3" not in b.camera_ids for b in sink.bodies)
+    assert any(k == "outlier_view" and "cam3" in m for k, m in warnings)
