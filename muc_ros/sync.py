@@ -29,7 +29,8 @@ oldest and the newest stamp strictly increase; a partial candidate that would br
 Messages that are dropped are counted in ``drops`` by reason:
 ``duplicate_stamp`` / ``stamp_backwards`` (per-input stamps must increase), ``late`` (see above),
 ``queue_full`` (more than ``queue_size`` pending on an input), ``no_match`` (no partner within
-``slop_ns``), ``superseded`` (a better set was found that skips it), ``out_of_order``.
+``slop_ns``), ``superseded`` (a better set was found that skips it), ``out_of_order``,
+``time_jump`` (pending when reset() started over).
 
 The callback runs after the synchroniser's state is consistent, one set at a time, in order; an
 exception from it is counted in ``callback_errors``, handed to ``on_error`` and never leaves the
@@ -133,7 +134,17 @@ class ApproximateTimeSynchronizer:
         self._bounds = bounds
         self._partial_enabled = self.max_wait_ns is not None and self.min_views < len(names)
         self._index = {name: i for i, name in enumerate(names)}
-        n = len(names)
+        self._outbox: Deque[SyncedSet] = deque()
+        self._delivering = False
+        self._lock = threading.RLock()
+        self.drops: Counter = Counter()
+        self.partial_sets = 0
+        self.callback_errors = 0
+        self.last_refusal: Optional[str] = None
+        self._clear()
+
+    def _clear(self) -> None:
+        n = len(self.input_names)
         self._queues: List[Deque[_Entry]] = [deque() for _ in range(n)]
         self._past: List[List[_Entry]] = [[] for _ in range(n)]
         self._dropped_flag = [False] * n
@@ -146,13 +157,6 @@ class ApproximateTimeSynchronizer:
         self._cand_end = 0
         self._last_oldest: Optional[int] = None
         self._last_newest: Optional[int] = None
-        self._outbox: Deque[SyncedSet] = deque()
-        self._delivering = False
-        self._lock = threading.RLock()
-        self.drops: Counter = Counter()
-        self.partial_sets = 0
-        self.callback_errors = 0
-        self.last_refusal: Optional[str] = None
 
     # --- public API -------------------------------------------------------------------------------
 
@@ -190,10 +194,41 @@ class ApproximateTimeSynchronizer:
             self._expire(int(now_ns))
         self._deliver()
 
+    def reset(self) -> int:
+        """Start over (time jumped back: a looped or restarted bag, sim time reset), as tf2 clears its
+        buffer: pending messages are dropped (counted as ``time_jump``) and the per-input stamp order,
+        the late limits and the last set's stamps are forgotten; the counters stay. Returns the
+        number of messages dropped."""
+        with self._lock:
+            dropped = sum(len(q) + len(p) for q, p in zip(self._queues, self._past))
+            self.drops["time_jump"] += dropped
+            self._clear()
+        return dropped
+
     def pending(self) -> int:
         """Messages held, waiting for partners (a growing number means a backlog)."""
         with self._lock:
             return sum(len(q) + len(p) for q, p in zip(self._queues, self._past))
+
+    def reconfigured(self, slop_ns: int, queue_size: int, min_views: int, max_wait_ns: Optional[int],
+                     inter_message_lower_bound_ns: Union[int, Sequence[int]] = 0) -> "ApproximateTimeSynchronizer":
+        """A synchroniser with these settings (same inputs, callback, age penalty) that carries on
+        from this one: it holds this one's pending messages (offered again in stamp order, so a
+        smaller queue_size drops the oldest as queue_full), refuses the stamps this one would refuse
+        (duplicate, backwards, late) and keeps counting into the same drop counters. Sets that the
+        new settings complete go out at once. This one must not be used afterwards."""
+        new = ApproximateTimeSynchronizer(self.input_names, slop_ns, queue_size, min_views, max_wait_ns, self.callback,
+                                          inter_message_lower_bound_ns, self.age_penalty, self.on_error)
+        with self._lock:
+            new.drops, new.partial_sets, new.callback_errors = self.drops, self.partial_sets, self.callback_errors
+            held = sorted(((e.stamp, i, e) for i in range(len(self._queues)) for e in [*self._past[i], *self._queues[i]]),
+                          key=lambda t: (t[0], t[1]))
+            with new._lock:
+                for _, i, entry in held:
+                    new._add_entry(i, entry)
+                new._last_stamp, new._late_before = list(self._last_stamp), list(self._late_before)
+        new._deliver()
+        return new
 
     # --- message_filters ApproximateTime policy ----------------------------------------------------
 

@@ -69,7 +69,8 @@ def test_play_refuses_unknown_topics_and_uninstalled_types(tmp_path, capsys):
     assert main(["bag", "play", str(tmp_path / "c.mcap"), "--topics", "/nope", "--quiet"]) == 1
     assert "no topic /nope in the bag (has /thing)" in capsys.readouterr().err
     assert main(["bag", "play", str(tmp_path / "c.mcap"), "--quiet"]) == 1
-    assert "other_pkg/msg/Thing is not installed for rclpy" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'c.mcap'}: topic /thing: message type other_pkg/msg/Thing is not installed for rclpy" in err
     assert main(["bag", "play", str(tmp_path / "missing.mcap")]) == 1
     assert "missing.mcap: no such file or directory" in capsys.readouterr().err
 
@@ -86,6 +87,14 @@ def test_info_errors_name_the_file(tmp_path, capsys):
     (tmp_path / "cut.mcap").write_bytes(b"\x89MCAP0\r\n\x01\x02")
     assert main(["bag", "info", str(tmp_path / "cut.mcap")]) == 1
     err = capsys.readouterr().err
-    assert "cut.mcap: cannot open bag" in err and "truncated" in err
+    assert "cut.mcap: damaged at byte 0" in err and "truncated" in err
     assert main(["bag", "info", str(tmp_path / "nothing")]) == 1
     assert "nothing: no such file or directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("plugin", [StoragePlugin.MCAP, StoragePlugin.SQLITE3])
+def test_verify_accepts_bags_rosbags_wrote(tmp_path, plugin, capsys):
+    """Another writer's files (rosbags' own MCAP writer, sqlite3) pass every check of `info --verify`."""
+    _rosbags_bag(tmp_path / "rb", plugin)
+    assert main(["bag", "info", "--verify", str(tmp_path / "rb")]) == 0
+    assert "10 messages" in capsys.readouterr().out

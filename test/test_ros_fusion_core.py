@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import threading
 from typing import List
 
 import numpy as np
@@ -14,7 +15,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from muc_ros.core.diagnostics import WARN, NodeStats
 from muc_ros.core.fusion_core import FusionCore, FusionSettings, set_stamp_ns
 from muc_ros.core.params import FUSION_PARAMS, validate_fusion
-from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput
+from muc_ros.geometry.types import BodyMesh, FusedBody, InvalidInput, SmplxParams, ViewEstimate
 from muc_ros.ros.fusion_node import body_model_info
 
 MS = 1_000_000
@@ -56,7 +57,7 @@ class BatchingFakePipeline(FakePipeline):
         return [self.fuse(*s) for s in sets]
 
 
-def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, **overrides):
+def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, live_queue=None, **overrides):
     values = {spec.name: spec.default for spec in FUSION_PARAMS}
     values.update({"view_topics": TOPICS, "min_views": 2})
     values.update(overrides)
@@ -67,12 +68,14 @@ def make_core(pipeline=None, batch_size=1, emit_clock=None, fusion_workers=1, **
     sink = Sink()
     core = FusionCore(settings, pipeline, sink, NodeStats("fusion_node"), lambda k, m: warnings.append((k, m)),
                       pose_body=pose_body, vertex_region=region, parents=parents, batch_size=batch_size,
-                      emit_clock=emit_clock, fusion_workers=fusion_workers)
+                      emit_clock=emit_clock, fusion_workers=fusion_workers, live_queue=live_queue)
     return core, sink, pipeline, warnings
 
 
-def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, transl=lambda k, c: (0.0, 0.0, 3.0)):
-    """4 cameras at 30 Hz, stamps jittered by up to 3 ms, arriving 1..6 ms later; returns the stamp rows."""
+def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, transl=lambda k, c: (0.0, 0.0, 3.0),
+                clock_offset_ns: int = 0, restamp=lambda k, c, stamp: stamp, camera=lambda k, c: CAMS[c]):
+    """4 cameras at 30 Hz, stamps jittered by up to 3 ms, arriving 1..6 ms later (plus clock_offset_ns on
+    the clock); restamp / camera change what a view says. Returns the stamp rows (as the rig took them)."""
     rng = random.Random(seed)
     events, rows = [], []
     for k in range(frames):
@@ -81,13 +84,13 @@ def feed_frames(core, frames: int, skip=lambda k, c: False, seed: int = 0, trans
             stamp = S + k * 33_333_333 + int(rng.uniform(-3, 3) * MS)
             row[cam] = stamp
             if not skip(k, c):
-                events.append((stamp + int(rng.uniform(1, 6) * MS), c, stamp, transl(k, c)))
+                events.append((stamp + int(rng.uniform(1, 6) * MS) + clock_offset_ns, c, stamp, transl(k, c), k))
         rows.append(row)
     now = 0
-    for arrival, c, stamp, t in sorted(events):
+    for arrival, c, stamp, t, k in sorted(events):
         now = arrival
         core.tick(now)
-        core.on_view(TOPICS[c], fake_view(CAMS[c], stamp, t), now)
+        core.on_view(TOPICS[c], fake_view(camera(k, c), restamp(k, c, stamp), t), now)
     core.tick(now + S)
     return rows
 
@@ -163,7 +166,7 @@ def test_unknown_camera_and_future_stamp_are_dropped_and_warned_once_per_key():
 
 
 def test_duplicate_and_backwards_stamps_show_up_as_sync_drops():
-    core, sink, _, _ = make_core()
+    core, sink, _, _ = make_core(camera_ids=CAMS)
     core.on_view(TOPICS[0], fake_view("cam0", S), S)
     assert not core.on_view(TOPICS[0], fake_view("cam0", S), S)
     assert not core.on_view(TOPICS[0], fake_view("cam0", S - MS), S)
@@ -291,3 +294,169 @@ def test_outlier_and_mirrored_views_are_counted_and_outliers_warned():
     assert counters["sets_fused"] == 10 and counters["views_masked_outlier"] == 10 and counters["views_flipped"] == 10
     assert all("cam3" not in b.camera_ids for b in sink.bodies)
     assert any(k == "outlier_view" and "cam3" in m for k, m in warnings)
+
+
+def _cameras_per_set(sink) -> List[int]:
+    return [len(b.camera_ids) for b in sink.bodies]
+
+
+def test_one_far_future_view_does_not_lock_its_camera_out():
+    """cam0's view of frame 10 stamped 0.5 s ahead: dropped as a lone outlier, cam0 in the very next set."""
+    core, sink, _, warnings = make_core()
+    rows = feed_frames(core, 30, restamp=lambda k, c, stamp: stamp + S // 2 if (k, c) == (10, 0) else stamp)
+    by_stamp = {b.view_stamps_ns[b.camera_ids.index("cam1")]: b for b in sink.bodies}
+    assert "cam0" not in by_stamp[rows[10]["cam1"]].camera_ids
+    assert all("cam0" in by_stamp[row["cam1"]].camera_ids for row in rows[11:])
+    assert len(sink.bodies) == 30 and _cameras_per_set(sink).count(4) == 29
+    _, _, drops = core.report(3 * S)
+    assert drops.values["drops.stamp_outlier"] == "1" and "drops.sync_stamp_backwards" not in drops.values
+    assert any("did not follow it" in m for _, m in warnings)
+
+
+def test_one_foreign_camera_id_first_does_not_lock_the_topic_out():
+    """The first message on cam0's topic says 'cam9': the topic still learns cam0 and fuses it from the next set."""
+    core, sink, _, warnings = make_core()
+    feed_frames(core, 30, camera=lambda k, c: "cam9" if (k, c) == (0, 0) else CAMS[c])
+    assert len(sink.bodies) == 30 and _cameras_per_set(sink) == [4] * 30
+    assert "cam9" in sink.bodies[0].camera_ids and all("cam0" in b.camera_ids for b in sink.bodies[1:])
+    _, output, _ = core.report(3 * S)
+    assert output.values["camera_id_changes"] == "1"
+    assert any("first view said 'cam9', the next ones 'cam0'" in m for _, m in warnings)
+
+
+def test_a_looped_bag_starts_over_once_per_loop_with_the_wall_clock():
+    """Stamps start again (bag play --loop), the clock goes on: every set of every pass is fused."""
+    core, sink, _, warnings = make_core(mesh_rate=15.0)
+    feed_frames(core, 30)
+    first_meshes = len(sink.meshes)
+    for loop in (1, 2):
+        feed_frames(core, 30, clock_offset_ns=loop * 3 * S)
+    _, output, drops = core.report(10 * S)
+    assert output.values["time_jumps"] == "2" and "stamps on 'cam" in output.values["last_time_jump"]
+    assert len(sink.bodies) >= 88, "a pass lost more than its first set"
+    assert len(sink.meshes) >= 3 * first_meshes - 2, "the mesh rate limit did not start over"
+    assert sum(k == "time_jump" for k, _ in warnings) == 2
+
+
+def test_sim_time_going_back_starts_over_once():
+    """Clock and stamps both start again (use_sim_time with a looped /clock): one reset per loop."""
+    core, sink, _, _ = make_core(**{"smoothing.enabled": True})
+    feed_frames(core, 30)
+    feed_frames(core, 30)
+    _, output, _ = core.report(3 * S)
+    assert output.values["time_jumps"] == "1" and len(sink.bodies) >= 58
+    assert "clock went back" in output.values["last_time_jump"] or "stamps on" in output.values["last_time_jump"]
+
+
+class BlockingPipeline(FakePipeline):
+    """FakePipeline whose fuse waits for `release` (a fusion slower than the views, for as long as the test says)."""
+
+    def __init__(self):
+        super().__init__()
+        self.release = threading.Event()
+        self.started = threading.Event()
+
+    def fuse(self, views, reference_camera_id, stamp_ns):
+        self.started.set()
+        assert self.release.wait(10), "the test never released the fusion"
+        return super().fuse(views, reference_camera_id, stamp_ns)
+
+
+def test_live_fusion_sheds_the_oldest_sets_and_leaves_no_backlog():
+    """Fusion stalls while 20 sets complete (fusion_queue 3): the 3 newest go out (and the one being fused), the others are
+    dropped as overload; afterwards every set goes out again."""
+    pipe = BlockingPipeline()
+    core, sink, _, warnings = make_core(pipeline=pipe, live_queue=3)
+    rows = feed_frames(core, 20)
+    assert pipe.started.wait(10)
+    pipe.release.set()
+    assert core.drain()
+    # out go the set the worker was on when it stalled (which one is a matter of thread timing) and the 3 newest
+    stamps = [b.stamp_ns for b in sink.bodies]
+    assert stamps[-3:] == [rows[k]["cam0"] for k in (17, 18, 19)] and len(stamps) in (3, 4)
+    _, _, drops = core.report(3 * S)
+    assert int(drops.values["drops.overload"]) == 20 - len(stamps) and any(k == "overload" for k, _ in warnings)
+    for k in range(10):  # a fusion that keeps up: nothing more is dropped
+        now = 5 * S + k * 33_333_333
+        for c, cam in enumerate(CAMS):
+            core.on_view(TOPICS[c], fake_view(cam, now), now + MS)
+        assert core.drain()
+    assert len(sink.bodies) == len(stamps) + 10
+    assert drops.values["drops.overload"] == core.report(6 * S)[2].values["drops.overload"]
+    core.close()
+
+
+def test_oversized_views_are_dropped_before_decoding():
+    core, _, _, _ = make_core(max_message_size=2048)
+    assert core.accept_size(TOPICS[0], 2048) and not core.accept_size(TOPICS[0], 2049)
+    _, _, drops = core.report(S)
+    assert drops.values["drops.oversized"] == "1"
+
+
+# --- live parameters --------------------------------------------------------------------------
+
+def _live(core, **changes):
+    values = validate_fusion({**{s.name: s.default for s in FUSION_PARAMS}, "view_topics": TOPICS, "min_views": 2,
+                              **changes})
+    core.reconfigure(FusionSettings.from_params(values), values["fusion_mode"])
+
+
+def test_a_live_change_applies_at_the_next_input_and_keeps_the_held_views():
+    core, sink, pipe, warnings = make_core(slop=0.001, max_wait=5.0, min_views=4)
+    core.on_view(TOPICS[0], fake_view("cam0", S), S)
+    core.on_view(TOPICS[1], fake_view("cam1", S + 5 * MS), S)  # 5 ms apart: no set with a 1 ms slop
+    _live(core, slop=0.01, max_wait=5.0, min_views=4, mesh_rate=0.0)
+    assert core.settings.slop_ns == MS  # not applied yet: only between sets, at the next input
+    core.on_view(TOPICS[2], fake_view("cam2", S + 2 * MS), S)
+    core.on_view(TOPICS[3], fake_view("cam3", S + 3 * MS), S)
+    assert core.settings.slop_ns == 10 * MS and core.settings.mesh_period_ns is None
+    assert [sorted(b.camera_ids) for b in sink.bodies] == [CAMS]  # the held views of cam0, cam1 took part
+    assert sink.meshes == []
+
+
+def test_live_changes_that_cannot_be_used_are_refused_and_change_nothing():
+    core, sink, pipe, warnings = make_core()
+    before = core.settings
+    with pytest.raises(ValueError, match="view_topics, camera_ids: fixed while the node runs"):
+        _live(core, view_topics=TOPICS[:2], min_views=2)
+    core_without_body, *_ = make_core()
+    core_without_body.pose_body = None
+    with pytest.raises(ValueError, match="smoothing needs pose_body"):
+        _live(core_without_body, **{"smoothing.enabled": True})
+    core.tick(S)
+    assert core.settings is before
+
+
+def test_smoothing_and_fusion_mode_switch_on_live():
+    core, sink, pipe, warnings = make_core()
+    pipe.mode = "average"
+    feed_frames(core, 3)
+    _live(core, **{"smoothing.enabled": True, "fusion_mode": "jrn"})
+    core.tick(2 * S)
+    assert core._smoother is not None and pipe.mode == "jrn"
+
+
+def test_views_with_a_wrong_token_shape_are_counted_as_token_shape():
+    from muc_ros.fusion.pipeline import FusionPipeline
+
+    pipeline = FusionPipeline.create(mode="jrn")
+    shapes = pipeline.expected_token_shapes
+
+    def view(camera, stamp, task_dim):
+        return ViewEstimate(stamp_ns=stamp, camera_id=camera, frame_id=f"{camera}_optical",
+                            params=SmplxParams(transl=np.array([0.0, 0.0, 3.0], np.float32)),
+                            task_tokens=np.zeros((shapes["task_tokens"][0], task_dim), np.float32),
+                            hand_tokens=np.zeros(shapes["hand_tokens"], np.float32))
+
+    core, sink, _, warnings = make_core(pipeline=pipeline, view_topics=TOPICS[:2], min_views=1, max_wait=5.0,
+                                        mesh_rate=0.0, marker_rate=0.0)
+    good, bad = shapes["task_tokens"][1], shapes["task_tokens"][1] // 2
+    core.on_view(TOPICS[0], view("cam0", S, good), S)
+    core.on_view(TOPICS[1], view("cam1", S, bad), S)
+    core.on_view(TOPICS[0], view("cam0", 2 * S, bad), 2 * S)
+    core.on_view(TOPICS[1], view("cam1", 2 * S, bad), 2 * S)
+    core.tick(3 * S)
+    assert [b.camera_ids for b in sink.bodies] == [["cam0"]]  # cam1 left out of the first set
+    drops = core.report(3 * S)[2].values
+    assert drops["drops.token_shape"] == "3" and drops["drops.fusion_no_valid_view"] == "1"
+    assert any(key.startswith("masked_token_shape") for key, _ in warnings)

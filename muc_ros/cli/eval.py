@@ -114,6 +114,13 @@ def run_real_eval(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    from muc_ros.bag.outputs import OutputOverlapError, check_output
+
+    try:
+        check_output(args.out, [args.checkpoint, args.body_model, *(args.bags or []), args.real, args.calibration])
+    except OutputOverlapError as exc:
+        print(f"muc-ros eval: {exc}", file=sys.stderr)
+        return 2
     if args.real:
         return run_real_eval(args)
 
@@ -151,9 +158,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description=__doc__, epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", help="fusion checkpoint (default: the shipped one)")
     p.add_argument("--body-model", help="SMPL-X .npz file or folder (default: the embedded model)")
-    p.add_argument("--samples", type=int, default=2000, help="synthetic test samples (default 2000)")
+    p.add_argument("--samples", type=positive_int, default=2000, help="synthetic test samples (default 2000)")
     p.add_argument("--seed", type=int, default=777, help="test-set seed (default 777; training uses 1 and 1001)")
-    p.add_argument("--cameras", type=int, default=4, help="largest number of cameras in the table (default 4)")
+    p.add_argument("--cameras", type=positive_int, default=4, help="largest number of cameras in the table (default 4)")
     p.add_argument("--mixing", choices=("axis_angle", "so3"), default="axis_angle",
                    help="rotation mixing of the main rows (default axis_angle; the other one gets its own row)")
     p.add_argument("--views", choices=VIEW_SETS, default="simulated",

@@ -12,7 +12,9 @@
 # remappings work. Times are seconds, rates Hz.
 
 # ---- encoder nodes: one per camera namespace --------------------------------------------------------
-# Topics (relative to the namespace): in  image (sensor_msgs/Image rgb8, bgr8, rgba8, bgra8 or mono8),
+# Topics (relative to the namespace): in  image (sensor_msgs/Image, any sensor_msgs/image_encodings
+#   colour or mono format) or image/compressed (sensor_msgs/CompressedImage jpeg / png, with
+#   image_transport: compressed), camera_info (sensor_msgs/CameraInfo: K, D, binning, ROI),
 #   ground_truth (muc_msgs/BodyGroundTruth, simulated backend only), person_box
 #   (geometry_msgs/PolygonStamped, box_source topic only); out view_estimate (muc_msgs/ViewEstimate,
 #   header copied from the image), /diagnostics.
@@ -26,6 +28,10 @@
     device: cpu                 # torch device: cpu | cuda | cuda:<index>
     box_source: full_frame      # person box: full_frame (whole image) | topic (person_box topic)
     body_model_path: ""         # SMPL-X .npz for backends that pose a body ("" = embedded default)
+    image_transport: raw        # raw: subscribe image (Image) | compressed: image/compressed (CompressedImage)
+    camera_info_topic: camera_info  # CameraInfo paired with each image by nearest stamp ("" = none: the
+                                #   backend assumes its field of view, said once in the log and diagnostics)
+    camera_info_wait: 1.0       # seconds of images that wait for the first CameraInfo before going on without
     ground_truth_queue: 30      # simulated: images / ground truths held while waiting for a partner
     image_qos:
       reliability: best_effort  # image subscription: best_effort (sensor data) | reliable
@@ -57,7 +63,7 @@
   ros__parameters:
     view_topics: [cam0/view_estimate, cam1/view_estimate, cam2/view_estimate, cam3/view_estimate]
     camera_ids: [""]            # expected camera id per view topic, same order; [""] = learn each
-                                #   topic's id from its first message (another id later: dropped)
+                                #   topic's id from its first 3 agreeing messages (others: dropped)
     reference_camera: ""        # camera whose optical frame the body is expressed in ("" = first)
     # synchronisation (muc_ros.sync: message_filters' ApproximateTime + partial sets)
     slop: 0.02                  # widest time spread of one set
@@ -67,6 +73,15 @@
     min_period: 0.02            # shortest gap between two frames of one camera (below the frame
                                 #   period): a complete set goes out at once (0 = wait one frame)
     max_future: 1.0             # views stamped further ahead of the node's clock are dropped
+    max_stamp_jump: 0.25        # a view that moves its camera's stamps further (ahead beyond the time
+                                #   passed, or back) waits for the camera's next view: a lone outlier
+                                #   is dropped, a confirmed jump back (bag loop, seek) starts over
+    # load shedding
+    max_message_size: 4194304   # bytes; larger views are dropped before decoding (drops.oversized)
+    max_queue_delay: 0.5        # seconds; views that waited longer in the subscription queue are
+                                #   dropped undecoded (drops.stale): a backlog is worked off at once
+    fusion_queue: 10            # completed sets waiting for fusion; beyond, the oldest is dropped
+                                #   (drops.overload): a burst leaves no backlog
     # fusion
     encoder: simulated          # encoder backend of the views: simulated | smplerx | landmarks; picks
                                 #   the shipped fusion checkpoint for its tokens when fusion_checkpoint is ""

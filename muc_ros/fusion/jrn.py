@@ -36,8 +36,8 @@ NUM_BODY = 21
 NUM_HAND = 15
 CAMERA_TOKEN = 1
 JAW_TOKEN = 3
-FIRST_BODY_TOKEN = 7
-ROBUST_SCALE_INIT = 0.2  # radians: the residual scale of the reweighting before training  # token of body joint 1 (left_hip); token 6 is the pelvis
+FIRST_BODY_TOKEN = 7  # token of body joint 1 (left_hip); token 6 is the pelvis
+ROBUST_SCALE_INIT = 0.2  # radians: the residual scale of the reweighting before training
 
 
 def camera_features(camera: torch.Tensor) -> torch.Tensor:

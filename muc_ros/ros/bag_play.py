@@ -77,15 +77,26 @@ def selected_topics(reader: BagReader, options: PlayOptions) -> List[TopicSummar
     return chosen
 
 
+def _message_classes(reader: BagReader, topics: List[TopicSummary]):
+    """topic -> installed rclpy message class; BagError naming the bag, the topic and the missing type."""
+    classes = {}
+    for t in topics:
+        try:
+            classes[t.name] = message_class(t.msgtype)
+        except ValueError as exc:
+            raise BagError(f"{reader.path}: topic {t.name}: {exc} (play only some topics with --topics)") from None
+    return classes
+
+
 def play(bag_path: str, options: PlayOptions) -> int:
     """Play the bag into the ROS graph; returns 0 when done (or stopped by SIGINT/SIGTERM)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     from tqdm import tqdm
 
-    with BagReader(bag_path) as reader:
+    with BagReader(bag_path, verify=True) as reader:
         selected = selected_topics(reader, options)
-        classes = {t.name: message_class(t.msgtype) for t in selected}
+        classes = _message_classes(reader, selected)
         start_ns = reader.start_ns + int(options.start_offset_s * NS_PER_S)
         stop_ns = start_ns + int(options.duration_s * NS_PER_S) if options.duration_s is not None else None
         rclpy.init(args=["muc-ros-bag-play", *options.ros_args], signal_handler_options=SignalHandlerOptions.NO)

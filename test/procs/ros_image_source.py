@@ -2,8 +2,8 @@
 
     python ros_image_source.py LOG FRAMES    (JSON lines: one per ViewEstimate received)
 
-Before the good frames it sends bad ones the encoder must drop: an unsupported encoding and a
-ground truth with NaN in it.
+Before the good frames it sends bad ones the encoder must drop: an unsupported encoding, an image
+cut in half (bytes that do not decode) and a ground truth with NaN in it.
 """
 
 import json
@@ -46,8 +46,9 @@ def main() -> None:
     pixels = np.full((48, 64, 3), 128, np.uint8)
     bad = convert.image_cdr(START_NS, "cam0_optical_frame", pixels)
     bad_msg = deserialize_message(bad, Image)
-    bad_msg.encoding = "yuv422"
+    bad_msg.encoding = "32FC1"  # a depth image: not readable as a camera image
     pub_image.publish(bad_msg)
+    pub_image.publish(bad[:len(bad) // 2])
     nan_truth = convert.to_rclpy(truth(START_NS), BodyGroundTruthMsg)
     nan_truth.world_params.body_pose[0] = float("nan")
     pub_truth.publish(nan_truth)
