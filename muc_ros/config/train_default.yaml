@@ -4,7 +4,7 @@
 # The final checkpoint is <output>/fusion.pt; copy it to muc_ros/data/fusion_default.pt to ship it.
 seed: 0
 output: runs/fusion_default
-threads: 2                   # torch threads (this machine: 2 shared cores)
+threads: 1                   # torch threads (2 shared cores: 1 thread is faster whenever anything else runs)
 body_model_path: null        # null: the embedded model; or a folder / SMPLX_NEUTRAL.npz
 
 data:
