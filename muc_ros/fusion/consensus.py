@@ -28,17 +28,15 @@ from dataclasses import dataclass
 
 import torch
 
-from muc_ros.fusion.robust import leave_one_out_consensus
+from muc_ros.fusion.robust import leave_one_out_consensus, quaternion_angle
 from muc_ros.fusion.symmetry import mirror_pose
-from muc_ros.geometry.rotations import axis_angle_to_matrix, rotation_angle
+from muc_ros.geometry.rotations import axis_angle_to_quaternion
 
 NUM_BODY = 21
 NUM_FUSED = 52
 MIN_VIEWS_FOR_CONSENSUS = 3
 #: cues per view and joint (see consensus_cues)
 NUM_CUES = 7
-#: Weiszfeld iterations of the leave-one-out medians (the cues need no more; robust.py's default is 20)
-CONSENSUS_ITERATIONS = 8
 #: a view is flipped when its mirrored body disagrees with the others by less than this fraction of
 #: its own disagreement (median over the body joints) ...
 FLIP_RATIO = 0.7
@@ -103,12 +101,12 @@ def analyse_views(pose: torch.Tensor, mask: torch.Tensor) -> ViewAnalysis:
     mask = mask.bool()
     with torch.no_grad():
         enough = mask.sum(1, keepdim=True) >= MIN_VIEWS_FOR_CONSENSUS  # (B, 1)
-        rot = axis_angle_to_matrix(pose.detach())
-        consensus = leave_one_out_consensus(rot, mask, CONSENSUS_ITERATIONS)
+        consensus = leave_one_out_consensus(axis_angle_to_quaternion(pose.detach()), mask)
         own = consensus.distance[..., :NUM_BODY].median(-1).values  # (B, V)
         candidates = [mirror_pose(pose.detach()), mirror_pose(pose.detach(), limbs_only=True)]
-        costs = torch.stack([rotation_angle(axis_angle_to_matrix(c[:, :, :NUM_BODY]), consensus.rotation[:, :, :NUM_BODY])
-                             .median(-1).values for c in candidates])  # (2, B, V)
+        others = consensus.quaternion[:, :, :NUM_BODY]
+        costs = torch.stack([quaternion_angle(axis_angle_to_quaternion(c[:, :, :NUM_BODY]), others).median(-1).values
+                             for c in candidates])  # (2, B, V)
         best_cost, best = costs.min(0)
         flipped = mask & enough & (best_cost < FLIP_RATIO * own) & (best_cost < own - FLIP_MARGIN)
         disagreement = consensus.distance
@@ -116,8 +114,7 @@ def analyse_views(pose: torch.Tensor, mask: torch.Tensor) -> ViewAnalysis:
         mirrored = torch.where(best[..., None, None] == 0, mirror_pose(pose), mirror_pose(pose, limbs_only=True))
         pose = torch.where(flipped[..., None, None], mirrored, pose)
         with torch.no_grad():
-            disagreement = leave_one_out_consensus(axis_angle_to_matrix(pose.detach()), mask,
-                                                   CONSENSUS_ITERATIONS).distance
+            disagreement = leave_one_out_consensus(axis_angle_to_quaternion(pose.detach()), mask).distance
     with torch.no_grad():
         disagreement = disagreement * mask[..., None]
         far = (disagreement[..., :NUM_BODY] > OUTLIER_ANGLE).float().mean(-1)  # (B, V)
