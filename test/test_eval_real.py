@@ -11,13 +11,14 @@ import pytest
 
 from muc_ros.body import load_body_model
 from muc_ros.body.body_io import run_body
+from muc_ros.encoder.landmarks.detector import PoseLandmarks
 from muc_ros.encoder.landmarks.topology import SMPLX_JOINT_OF_LANDMARK
 from muc_ros.eval.real import LIMBS, RealFrame, score_frames, summary
 from muc_ros.eval.triangulation import FrameReference
 from muc_ros.fusion.symmetry import mirror_pose
 from muc_ros.fusion.data import fused_pose_of
 from muc_ros.fusion.pipeline import FusionPipeline
-from muc_ros.geometry.types import SmplxParams, ViewEstimate
+from muc_ros.geometry.types import ImageFrame, SmplxParams, ViewEstimate
 from real_data import REAL_DIR, REAL_VIDEOS
 
 
@@ -83,3 +84,38 @@ def test_real_footage_end_to_end(tmp_path):
     blob = json.loads((tmp_path / "results.json").read_text())
     assert blob["summary"]["frames_scored"] >= 1 and "jrn+srn" in blob["summary"]["mean_pa_mpjpe_mm"]
     assert (tmp_path / "results.md").read_text().startswith("Real footage")
+
+
+class _OnePersonDetector:
+    """Finds a person in camera 'a' only (landmarks of a standing body's shape, in pixels)."""
+
+    def __init__(self):
+        rng = np.random.default_rng(1)
+        self.found = PoseLandmarks(image_xy=rng.uniform(100, 300, (33, 2)), image_z=np.zeros(33),
+                                   world=rng.normal(0.0, 0.3, (33, 3)), visibility=np.ones(33), presence=np.ones(33),
+                                   width=400, height=400)
+
+    def detect(self, camera_id, rgb):
+        return self.found if camera_id == "a" else None
+
+    def reset(self, camera_id):
+        pass
+
+    def close(self):
+        pass
+
+
+def test_the_encoder_keeps_the_landmarks_it_used_for_the_reference():
+    """eval --real triangulates the landmarks the encoder used (full-image pixels), one entry per camera that
+    found the subject in the last call."""
+    from muc_ros.encoder.landmarks.backend import LandmarkEncoder
+
+    detector = _OnePersonDetector()
+    encoder = LandmarkEncoder(body_model=load_body_model(), detector=detector, track_subject=False)
+    frames = [ImageFrame(0, cam, f"{cam}_optical_frame", np.zeros((400, 400, 3), np.uint8)) for cam in ("a", "b")]
+    views = encoder.estimate(frames)
+    assert views[0] is not None and views[1] is None
+    assert list(encoder.last_landmarks) == ["a"] and encoder.last_landmarks["a"] is detector.found
+    detector.found = None
+    encoder.estimate(frames)
+    assert encoder.last_landmarks == {}

@@ -2,9 +2,10 @@
 
 A folder of synchronised videos (one camera per file, frame i of every file at the same instant)
 goes through the landmark encoder (MediaPipe Holistic in video mode, one tracker per camera, the
-calibration's intrinsics) and the fusion, exactly as the nodes would run it. The calibration is
-used for two things only: each camera's intrinsics for its own encoder, as a CameraInfo would give
-them, and the reference: the same detections' 2D landmarks triangulated across the calibrated
+subject chosen and followed as the encoder node does, the calibration's intrinsics and distortion)
+and the fusion, exactly as the nodes would run it. The calibration is used for two things only:
+each camera's intrinsics and distortion for its own encoder, as a CameraInfo would give them, and
+the reference: the subject's detected 2D landmarks (the encoder's own) triangulated across the calibrated
 cameras (eval/triangulation.py, robust to left/right swaps and to a camera that follows someone
 else). The fusion never sees the extrinsics.
 
@@ -22,7 +23,7 @@ best unswapped camera's error and whether the fusion mirrored that view back.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -55,21 +56,6 @@ def video_files(folder: "str | Path") -> List[Path]:
         if files:
             return files
     raise ValueError(f"--real {folder}: no video files ({', '.join(VIDEO_SUFFIXES)}) in it or in its videos/ folder")
-
-
-class _RecordingDetector:
-    """A landmark detector that keeps each camera's latest landmarks (for the triangulation)."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.last: Dict[str, object] = {}
-
-    def detect(self, camera_id: str, rgb: np.ndarray):
-        self.last[camera_id] = out = self.inner.detect(camera_id, rgb)
-        return out
-
-    def close(self) -> None:
-        self.inner.close()
 
 
 @dataclass
@@ -117,7 +103,6 @@ def encode_videos(folder: "str | Path", calibration_path: "str | Path", body_mod
     import cv2
 
     from muc_ros.encoder.landmarks.backend import LandmarkEncoder
-    from muc_ros.encoder.landmarks.detector import MediaPipeDetector
 
     files, calibrations = open_rig(folder, calibration_path)
     names = [p.stem for p in files]
@@ -127,9 +112,9 @@ def encode_videos(folder: "str | Path", calibration_path: "str | Path", body_mod
     fps = captures[0].get(cv2.CAP_PROP_FPS) or 30.0
     count = min(int(c.get(cv2.CAP_PROP_FRAME_COUNT)) or 10**9 for c in captures)
     count = min(count, max_frames or count)
-    detector = _RecordingDetector(MediaPipeDetector("holistic"))
-    encoder = LandmarkEncoder(body_model=body_model, detector=detector,
-                              intrinsics={n: (c.K[0, 0], c.K[1, 1], c.K[0, 2], c.K[1, 2]) for n, c in calibrations.items()})
+    encoder = LandmarkEncoder(body_model=body_model)
+    # what a CameraInfo would give each encoder: intrinsics and distortion, never the extrinsics
+    camera_info = {n: replace(c, world_T_camera=None) for n, c in calibrations.items()}
     cam_T_world = np.stack([np.linalg.inv(calibrations[n].world_T_camera) for n in names])
     focal = np.array([calibrations[n].K[0, 0] for n in names])
     frames: List[RealFrame] = []
@@ -141,14 +126,13 @@ def encode_videos(folder: "str | Path", calibration_path: "str | Path", body_mod
                 if not ok:
                     break
                 images.append(ImageFrame(int(index * 1e9 / fps), name, f"{name}_optical_frame",
-                                         cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)))
+                                         cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), camera=camera_info[name]))
             if len(images) < len(names):
                 break
-            detector.last.clear()
             views = {im.camera_id: v for im, v in zip(images, encoder.estimate(images)) if v is not None}
             rays, weights = [], []
             for name in names:
-                lm = detector.last.get(name)
+                lm = encoder.last_landmarks.get(name)  # the subject's landmarks, in full-image pixels
                 rays.append(None if lm is None else undistorted_rays(calibrations[name], lm.image_xy))
                 weights.append(None if lm is None else lm.visibility * lm.presence)
             reference = triangulate_frame(rays, weights, cam_T_world, focal, names, MIRROR, LIMBS)
@@ -217,7 +201,7 @@ def score_frames(cameras: Sequence[str], frames: Sequence[RealFrame], pipelines:
 
 def summary(results: RealResults) -> Dict[str, object]:
     """Means per method over the scored frames, the best camera, and the swapped-frame checks."""
-    mean = {m: float(np.nanmean(v)) if v else float("nan") for m, v in results.errors.items()}
+    mean = {m: float(np.nanmean(v)) if np.isfinite(v).any() else float("nan") for m, v in results.errors.items()}
     present = {c: int(np.isfinite(results.errors[c]).sum()) for c in results.cameras}
     best_camera = min(results.cameras, key=lambda c: mean[c] if present[c] else float("inf"))
     methods = [m for m in results.errors if m not in results.cameras and m != "best_single_view"]

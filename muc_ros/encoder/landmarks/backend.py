@@ -82,6 +82,8 @@ class LandmarkEncoder(EncoderBackend):
         self._others: Dict[str, List[np.ndarray]] = {}  # the last detection's other persons, per camera
         self._appearance: Dict[str, Appearance] = {}
         self.refused: Dict[str, int] = {}
+        #: per camera, the landmarks (full-image pixels) the last estimate() call used; no entry where it found no one
+        self.last_landmarks: Dict[str, PoseLandmarks] = {}
         if body_model is None:
             from muc_ros.body import load_body_model
 
@@ -96,6 +98,7 @@ class LandmarkEncoder(EncoderBackend):
         """One ViewEstimate per frame, None where no person was found; bad images raise InvalidInput."""
         views: List[ViewInput] = []
         slots: List[int] = []
+        self.last_landmarks = {}
         for k, frame in enumerate(frames):
             pixels = frame.pixels
             if pixels.ndim != 3 or pixels.shape[2] != 3 or pixels.dtype.name != "uint8" or min(pixels.shape[:2]) < 16:
@@ -105,6 +108,7 @@ class LandmarkEncoder(EncoderBackend):
             landmarks = self._subject_landmarks(frame) if self.people is not None or self.boxes is not None \
                 else self.detector.detect(frame.camera_id, pixels)
             if landmarks is not None:
+                self.last_landmarks[frame.camera_id] = landmarks
                 views.append(ViewInput(frame.stamp_ns, frame.camera_id, frame.frame_id, landmarks, frame.camera))
                 slots.append(k)
         out: List[Optional[ViewEstimate]] = [None] * len(frames)
