@@ -4,14 +4,12 @@ Each case runs FusionPipeline.fuse end to end (validation, JRN, the SRN's body-l
 maps for every view, the SRN, the final body-layer pass); with the shipped checkpoint the JRN's
 consensus cues, flip and outlier checks and reweighting are part of it. The baseline is plain
 averaging through the same pipeline (validation + final body-layer pass), measured in the same run.
-Also at 4 views: the same forward in CPU time of the process (close to its wall time on an idle
-core), the robust median (fusion_mode median) against averaging, and JRN mixing on SO(3)
+Also at 4 views: the robust median (fusion_mode median) against averaging, and JRN mixing on SO(3)
 against the paper's axis-angle mean.
 """
 
 from __future__ import annotations
 
-import time
 from typing import List
 
 import torch
@@ -45,11 +43,6 @@ def run(quick: bool) -> List[BenchRow]:
             rows.append(BenchRow("fusion", f"jrn+srn forward, {n} view{'s' if n > 1 else ''}", ours, "ms", base,
                                  "plain average (same pipeline)", "<= 25 ms at 4 views" if n == 4 else "", note))
         subset = views[:4]
-        # CPU time of this process: on a shared machine wall time also counts the waits for a core
-        cpu = time_ms(lambda: pipes[("jrn+srn", "axis_angle")].fuse(subset, "cam0", 0), repeats, clock=time.process_time)
-        cpu_base = time_ms(lambda: pipes[("average", "axis_angle")].fuse(subset, "cam0", 0), repeats, clock=time.process_time)
-        rows.append(BenchRow("fusion", "jrn+srn forward, 4 views, CPU time of the process", cpu, "ms", cpu_base,
-                             "plain average (same pipeline, CPU time)", "<= 25 ms", note))
         median = time_ms(lambda: pipes[("median", "axis_angle")].fuse(subset, "cam0", 0), repeats)
         average = time_ms(lambda: pipes[("average", "axis_angle")].fuse(subset, "cam0", 0), repeats)
         rows.append(BenchRow("fusion", "median forward (chordal L1, no network), 4 views", median, "ms", average,
