@@ -95,7 +95,7 @@ class _OnePersonDetector:
                                    world=rng.normal(0.0, 0.3, (33, 3)), visibility=np.ones(33), presence=np.ones(33),
                                    width=400, height=400)
 
-    def detect(self, camera_id, rgb):
+    def detect(self, camera_id, rgb, parts=True):
         return self.found if camera_id == "a" else None
 
     def reset(self, camera_id):

@@ -33,6 +33,8 @@
                                 #   backend assumes its field of view, said once in the log and diagnostics)
     camera_info_wait: 1.0       # seconds of images that wait for the first CameraInfo before going on without
     ground_truth_queue: 30      # simulated: images / ground truths held while waiting for a partner
+    max_stamp_jump: 0.25        # an image that moves the stamps further waits for the next one: a lone
+                                #   outlier is dropped, a confirmed jump back (bag loop) starts the camera over
     image_qos:
       reliability: best_effort  # image subscription: best_effort (sensor data) | reliable
       depth: 10                 # keep last N images
@@ -88,6 +90,9 @@
     fusion_checkpoint: ""       # fusion network checkpoint ("" = the one shipped for `encoder`)
     body_model_path: ""         # SMPL-X .npz ("" = the embedded default body model)
     fusion_mode: jrn+srn        # jrn+srn | jrn | median | average
+    srn_rate: 0.0               # most SRN passes per second (betas / expression weights); the sets
+                                #   between reuse each camera's last SRN logits (0 = every set)
+    network_precision: auto     # auto | float32 | bfloat16 (auto: bf16 where the CPU has AMX / AVX-512 BF16)
     device: cpu                 # cpu | cuda | cuda:<index>
     # outputs
     mesh_rate: 15.0             # most BodyMesh messages per second (0 = off)

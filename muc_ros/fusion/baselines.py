@@ -19,7 +19,7 @@ Where one view is valid every baseline returns that view's values exactly.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import torch
 
@@ -37,7 +37,8 @@ _MIN_CONFIDENCE = 1e-3
 @dataclass
 class BatchFusion:
     """Fused parameters of a batch (tensors): pose (B,52,3) rad, betas (B,NB), expression (B,NE) and
-    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE), normalised over the views;
+    the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE), normalised over the views; where
+    the SRN ran on some rows only (fusion.pipeline.SrnReuse), its logits there, (R,V,NB) and (R,V,NE);
     flipped (B,V) views mirrored back and outlier (B,V) views left out by the JRN's consensus check
     (None: no such check ran)."""
 
@@ -47,6 +48,7 @@ class BatchFusion:
     joint_weights: torch.Tensor
     betas_weights: torch.Tensor
     expression_weights: torch.Tensor
+    srn_logits: Optional[Tuple[torch.Tensor, torch.Tensor]] = None
     flipped: Optional[torch.Tensor] = None
     outlier: Optional[torch.Tensor] = None
 

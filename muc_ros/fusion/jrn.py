@@ -30,6 +30,7 @@ from torch import nn
 
 from muc_ros.fusion.consensus import NUM_CUES, NUM_FUSED, analyse_views
 from muc_ros.fusion.mixing import mix_rotations, normalise_scores
+from muc_ros.fusion.precision import network_autocast
 from muc_ros.geometry.rotations import axis_angle_to_matrix
 
 NUM_BODY = 21
@@ -119,8 +120,9 @@ class JointReweighting(nn.Module):
             hand_parts.append(cues[:, :, NUM_BODY:NUM_BODY + 2 * NUM_HAND])
         body_in = torch.cat(body_parts, -1)
         hand_in = torch.cat(hand_parts, -1)
-        body = self.mlp_body(body_in).squeeze(-1)  # (B, V, 22): 21 body joints then jaw
-        hand = self.mlp_hand(hand_in).squeeze(-1)  # (B, V, 30)
+        with network_autocast(self):
+            body = self.mlp_body(body_in).squeeze(-1).float()  # (B, V, 22): 21 body joints then jaw
+            hand = self.mlp_hand(hand_in).squeeze(-1).float()  # (B, V, 30)
         return torch.cat([body[..., :NUM_BODY], hand, body[..., NUM_BODY:]], -1)
 
     def forward(self, task_tokens: torch.Tensor, hand_tokens: torch.Tensor, camera: torch.Tensor, pose: torch.Tensor,
