@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from muc_ros.cli.main import main
+from muc_ros.fusion.consensus import NUM_CUES
 from muc_ros.fusion.model import (CHECKPOINT_FORMAT, ENCODER_CHECKPOINTS, CheckpointError, ModelConfig, MucFusion,
                                   load_model, read_checkpoint, save_checkpoint)
 
@@ -76,11 +77,25 @@ def _variant(small: Path, tmp_path: Path, name: str, change) -> str:
     ("bad_sizes.pt", lambda b: b["model_config"].update(task_tokens=[3, 32]), "JRN: needs at least"),
     ("wrong_shape.pt", lambda b: b["state_dict"].update({"jrn.body_embed": torch.zeros(2, 2)}), "size mismatch"),
     ("other_format.pt", lambda b: b.update(format="something/else"), "not a muc_ros fusion checkpoint"),
+    ("bad_flag.pt", lambda b: b["model_config"].update(consensus=1), r"model_config\['consensus'\]: got 1, expected true"),
+    ("negative.pt", lambda b: b["model_config"].update(robust_iterations=-1), "a non-negative integer"),
 ])
 def test_bad_checkpoints_are_refused_naming_file_and_reason(small, tmp_path, name, change, words):
     path = _variant(small, tmp_path, name, change)
     with pytest.raises(CheckpointError, match=f"{name}.*{words}"):
         load_model(path)
+
+
+def test_a_checkpoint_from_before_the_consensus_loads_without_it(small, tmp_path):
+    def older(blob):
+        for key in ("consensus", "robust_iterations"):
+            blob["model_config"].pop(key)
+        blob["state_dict"].pop("jrn.log_residual_scale")
+        for name in ("mlp_body", "mlp_hand"):  # first layers without the consensus cues' inputs
+            weight = f"jrn.{name}.0.weight"
+            blob["state_dict"][weight] = blob["state_dict"][weight][:, :-NUM_CUES]
+    model, _ = load_model(_variant(small, tmp_path, "older.pt", older))
+    assert model.config.consensus is False and model.config.robust_iterations == 0
 
 
 def test_files_that_are_no_checkpoint_are_refused(tmp_path):

@@ -475,6 +475,19 @@ class FusionCore:
         self.stats.drop(f"fusion_{exc.reason}")
         self.warn(f"fusion_{exc.reason}", f"set at {done.stamp_ns} ns not fused: {exc}")
 
+    def _count_view_checks(self, out: Any, stamp: int) -> None:
+        """Views the pipeline left out (by reason) or mirrored back: counted, outliers warned (throttled)."""
+        masked = getattr(out, "masked", {}) or {}
+        for reason in masked.values():
+            self.stats.count(f"views_masked_{reason}")
+        outliers = sorted(c for c, r in masked.items() if r == "outlier")
+        if outliers:
+            self.warn("outlier_view", f"set at {stamp} ns: view(s) {', '.join(outliers)} left out, every body joint "
+                                      "disagreed with the other views")
+        flipped = getattr(out, "flipped", []) or []
+        if flipped:
+            self.stats.count("views_flipped", len(flipped))
+
     def _outputs_due(self, done: _Completed) -> None:
         """Decide the set's mesh and markers (rate limits on set stamps, in set order)."""
         done.mesh_due, done.marker_due = self._due("mesh", done.stamp_ns), self._due("marker", done.stamp_ns)
@@ -501,6 +514,7 @@ class FusionCore:
         self.stats.latency(latency_ms)
         self.stats.count("sets_fused")
         self.stats.count(f"sets_with_{len(done.synced.items)}_views")
+        self._count_view_checks(out, stamp)
         if done.synced.partial:
             self.stats.count("partial_sets")
         if self.emit_clock is not None:

@@ -38,7 +38,9 @@ _MIN_CONFIDENCE = 1e-3
 class BatchFusion:
     """Fused parameters of a batch (tensors): pose (B,52,3) rad, betas (B,NB), expression (B,NE) and
     the weights joint (B,V,52), betas (B,V,NB), expression (B,V,NE), normalised over the views; where
-    the SRN ran on some rows only (fusion.pipeline.SrnReuse), its logits there, (R,V,NB) and (R,V,NE)."""
+    the SRN ran on some rows only (fusion.pipeline.SrnReuse), its logits there, (R,V,NB) and (R,V,NE);
+    flipped (B,V) views mirrored back and outlier (B,V) views left out by the JRN's consensus check
+    (None: no such check ran)."""
 
     pose: torch.Tensor
     betas: torch.Tensor
@@ -47,6 +49,8 @@ class BatchFusion:
     betas_weights: torch.Tensor
     expression_weights: torch.Tensor
     srn_logits: Optional[Tuple[torch.Tensor, torch.Tensor]] = None
+    flipped: Optional[torch.Tensor] = None
+    outlier: Optional[torch.Tensor] = None
 
 
 def uniform_weights(mask: torch.Tensor, k: int) -> torch.Tensor:

@@ -63,6 +63,10 @@ class ModelConfig:
     srn_hidden: int = 512
     num_betas: int = 10
     num_expression: int = 10
+    consensus: bool = True  # JRN reads the views' agreement (fusion/consensus.py); False in older checkpoints
+    robust_iterations: int = 3  # JRN's reweighting steps around the fused rotation; 0 in older checkpoints
+
+    _MAY_BE_ZERO = ("robust_iterations",)
 
     @classmethod
     def from_dict(cls, values: Any) -> "ModelConfig":
@@ -76,10 +80,17 @@ class ModelConfig:
         out = {}
         for name, value in values.items():
             default = known[name].default
+            if isinstance(default, bool):
+                if type(value) is not bool:
+                    raise CheckpointError(f"model_config['{name}']: got {value!r}, expected true or false")
+                out[name] = value
+                continue
             size = len(default) if isinstance(default, tuple) else 0
+            least = 0 if name in cls._MAY_BE_ZERO else 1
             items = list(value) if size and isinstance(value, (list, tuple)) else [value]
-            if (size and len(items) != size) or not all(type(v) is int and v > 0 for v in items):
-                wanted = f"{size} positive integers" if size else "a positive integer"
+            if (size and len(items) != size) or not all(type(v) is int and v >= least for v in items):
+                kind = "non-negative" if least == 0 else "positive"
+                wanted = f"{size} {kind} integers" if size else f"a {kind} integer"
                 raise CheckpointError(f"model_config['{name}']: got {value!r}, expected {wanted}")
             out[name] = tuple(items) if size else items[0]
         return cls(**out)
@@ -95,7 +106,8 @@ class MucFusion(nn.Module):
     def __init__(self, config: ModelConfig):
         super().__init__()
         self.config = config
-        self.jrn = JointReweighting(config.task_tokens, config.hand_tokens, config.jrn_hidden, config.jrn_embed)
+        self.jrn = JointReweighting(config.task_tokens, config.hand_tokens, config.jrn_hidden, config.jrn_embed,
+                                    config.consensus, config.robust_iterations)
         self.srn = SurfaceReweighting(config.task_tokens, config.srn_map_size, config.num_betas, config.num_expression,
                                       config.srn_channels, config.srn_hidden)
 
@@ -196,8 +208,12 @@ def load_model(path: Optional[str] = None, expected_token_shapes: Optional[Dict[
     shapes other than the encoder's (expected_token_shapes, when given)."""
     path = path or DEFAULT_CHECKPOINT
     blob = read_checkpoint(path)
+    # checkpoints written before the consensus cues and the reweighting existed have no such keys
+    values = blob["model_config"]
+    if isinstance(values, dict):
+        values = {"consensus": False, "robust_iterations": 0, **values}
     try:
-        config = ModelConfig.from_dict(blob["model_config"])
+        config = ModelConfig.from_dict(values)
         model = MucFusion(config)
     except (CheckpointError, ValueError) as exc:  # MucFusion refuses sizes its networks cannot take
         raise CheckpointError(f"fusion checkpoint {path}: {exc}") from None
