@@ -1,6 +1,7 @@
 """Training: the loop learns (loss goes down), checkpoints carry config + version, resume continues."""
 
 import copy
+import dataclasses
 
 import pytest
 import torch
@@ -61,6 +62,27 @@ def test_training_lowers_the_losses_and_writes_checkpoints(tmp_path):
     resumed.run(resume=True)
     assert "srn_3" in resumed.history and resumed.history["jrn_1"] == h["jrn_1"]
     assert read_checkpoint(str(tmp_path / "run" / "last.pt"))["epoch"] == 3
+
+
+def test_simulated_data_made_otherwise_is_never_taken_from_the_cache(tmp_path):
+    body = load_body_model()
+    small = {"train_samples": 4, "val_samples": 2}
+
+    def trainer(**data):
+        config = _config(tmp_path)
+        config.data = dataclasses.replace(config.data, **small, **data)
+        return Trainer(config, body_model=body, progress=False)
+
+    first = trainer()
+    first.datasets()
+    cached = sorted(p.name for p in (tmp_path / "cache").iterdir())
+    assert len(cached) == 2 and trainer()._data_key() == first._data_key()
+    other = trainer(noise={"gross_prob": 0.5})
+    assert other._data_key() != first._data_key()
+    other.datasets()  # made anew beside the first files, which stay as they were
+    now = {p.name for p in (tmp_path / "cache").iterdir()}
+    assert len(now) == 4 and set(cached) <= now
+    assert trainer(view_model="landmarks")._data_key() != first._data_key()
 
 
 def test_random_view_subsets_keep_at_least_one_valid_view():

@@ -13,7 +13,7 @@ data:
   val_samples: 300
   num_cameras: 6             # views per sample; each batch keeps a random subset of 1..6
   seed: 1                    # training seed; validation uses seed + 1000; `muc-ros eval` uses 777
-  cache: runs/fusion_default/data   # simulated tensors are cached here
+  cache: runs/fusion_default/data   # simulated tensors are cached here, one file per view model version, noise, tokens and body model
   noise: {}                  # NoiseModel overrides (muc_ros/sim/noise.py), e.g. {gross_prob: 0.1}
 
 model:

@@ -16,6 +16,8 @@ Checkpoints (model.py format) go to <output>/last.pt after every epoch (with opt
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import random
 from typing import Dict, Optional, Tuple
@@ -90,7 +92,8 @@ class Trainer:
         d = self.config.data
         if d.view_model != "simulated":
             name = f"{name}_{d.view_model}"
-        cache = os.path.join(d.cache, f"{name}_seed{seed}_n{num}_v{d.num_cameras}.pt") if d.cache else None
+        cache = os.path.join(d.cache, f"{name}_seed{seed}_n{num}_v{d.num_cameras}_{self._data_key()}.pt") \
+            if d.cache else None
         if cache and os.path.isfile(cache):
             return FusionTensors.load(cache)
         if d.view_model == "landmarks":
@@ -106,6 +109,20 @@ class Trainer:
             os.makedirs(d.cache, exist_ok=True)
             out.save(cache)
         return out
+
+    def _data_key(self) -> str:
+        """What simulated training data depend on beyond seed and counts (the view model and its
+        version, the noise overrides, the token shapes, the body model file): a cache made with any
+        of them different is another file, never reused silently."""
+        d = self.config.data
+        if d.view_model == "landmarks":
+            from muc_ros.encoder.landmarks.estimator import ENCODER_VERSION
+        else:
+            from muc_ros.sim.views import ENCODER_VERSION
+        what = {"view_model": d.view_model, "version": ENCODER_VERSION, "noise": d.noise,
+                "tokens": {k: list(v) for k, v in self.model.token_shapes.items()},
+                "body_model": self.config.body_model_path}
+        return hashlib.sha256(json.dumps(what, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     def _from_bags(self, paths) -> FusionTensors:
         from muc_ros.train.bag_data import pairs_from_bag
