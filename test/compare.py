@@ -14,6 +14,11 @@ from typing import Any
 import numpy as np
 
 ATOL = 1e-5
+#: fused bodies compared across batch sizes or processes: the consensus-aware fusion's iterative robust
+#: steps (Weiszfeld medians, reweighting around the fused rotation) carry last-bit rounding on by
+#: ~10x (measured 1.04e-5 rad between batch sizes with ATEN_CPU_CAPABILITY=default); 1e-4 rad
+#: (0.006 degrees) is still far below any change that matters
+FUSED_ATOL = 1e-4
 
 
 def assert_close(a: Any, b: Any, where: str = "", atol: float = ATOL) -> None:

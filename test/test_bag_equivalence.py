@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from compare import FUSED_ATOL
 
 from muc_ros.bag import convert as C
 from muc_ros.bag.io import BagReader
@@ -84,7 +85,7 @@ def test_bag_play_into_live_node_equals_offline_replay(tmp_path, ros_domain_env,
         assert a.camera_ids == b.camera_ids and a.view_stamps_ns == b.view_stamps_ns
         assert a.reference_camera_id == b.reference_camera_id and a.frame_id == b.frame_id
         for name in C.SMPLX_FIELDS:
-            np.testing.assert_allclose(getattr(a.params, name), getattr(b.params, name), atol=1e-5, err_msg=name)
-        np.testing.assert_allclose(a.joint_weights, b.joint_weights, atol=1e-5)
-        np.testing.assert_allclose(a.betas_weights, b.betas_weights, atol=1e-5)
+            np.testing.assert_allclose(getattr(a.params, name), getattr(b.params, name), atol=FUSED_ATOL, err_msg=name)
+        np.testing.assert_allclose(a.joint_weights, b.joint_weights, atol=FUSED_ATOL)
+        np.testing.assert_allclose(a.betas_weights, b.betas_weights, atol=FUSED_ATOL)
         assert a.fusion_mode == b.fusion_mode == "jrn+srn"

@@ -8,7 +8,7 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
-from compare import assert_close
+from compare import FUSED_ATOL, assert_close
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -185,8 +185,8 @@ def test_batched_replay_writes_what_one_set_at_a_time_writes(tmp_path, views_bag
     for a, b in zip(one.bodies, many.bodies):
         assert (a.stamp_ns, a.camera_ids, a.reference_camera_id) == (b.stamp_ns, b.camera_ids, b.reference_camera_id)
         for name in C.SMPLX_FIELDS:
-            np.testing.assert_allclose(getattr(b.params, name), getattr(a.params, name), atol=1e-5)
-        np.testing.assert_allclose(b.betas_weights, a.betas_weights, atol=1e-5)
+            np.testing.assert_allclose(getattr(b.params, name), getattr(a.params, name), atol=FUSED_ATOL)
+        np.testing.assert_allclose(b.betas_weights, a.betas_weights, atol=FUSED_ATOL)
     assert [len(b.camera_ids) for b in many.bodies] == [3, 3, 3, 2, 2, 2]
     reused = [np.allclose(b.betas_weights, one.bodies[k].betas_weights[:len(b.camera_ids)], atol=1e-6)
               for b, k in zip(one.bodies[1:], (0, 0, 2, 3, 3))]

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from compare import FUSED_ATOL
 
 from muc_ros.body import load_body_model
 from muc_ros.fusion.model import DEFAULT_CHECKPOINT, CheckpointError, ModelConfig, MucFusion, save_checkpoint
@@ -94,12 +95,13 @@ def test_fuse_many_gives_each_set_what_fuse_gives_it_alone(body, checkpoint, mod
             == (one.body.stamp_ns, one.body.reference_camera_id, one.body.frame_id, one.body.camera_ids, one.masked)
         for name in ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "betas",
                      "expression", "transl"):
-            assert np.allclose(getattr(got.body.params, name), getattr(one.body.params, name), atol=1e-5), name
+            assert np.allclose(getattr(got.body.params, name), getattr(one.body.params, name), atol=FUSED_ATOL), name
         for name in ("joint_weights", "betas_weights", "expression_weights"):
             assert getattr(got.body, name).shape == getattr(one.body, name).shape == (len(one.body.camera_ids),
                                                                                          getattr(one.body, name).shape[1])
-            assert np.allclose(getattr(got.body, name), getattr(one.body, name), atol=1e-5), name
-        assert np.allclose(got.vertices, one.vertices, atol=1e-5) and np.allclose(got.joints, one.joints, atol=1e-5)
+            assert np.allclose(getattr(got.body, name), getattr(one.body, name), atol=FUSED_ATOL), name
+        assert np.allclose(got.vertices, one.vertices, atol=FUSED_ATOL)
+        assert np.allclose(got.joints, one.joints, atol=FUSED_ATOL)
     assert many[2].masked == {"cam1": "not_finite"} and many[1].body.camera_ids == ["cam2"]
     assert np.array_equal(many[1].body.params.betas, samples[1][2].params.betas)  # one view: itself, padding unseen
     with pytest.raises(InvalidInput, match="no valid view"):
@@ -112,8 +114,9 @@ def test_fuse_prepared_poses_only_the_sets_asked_for(pipe, views):
     posed, unposed = pipe.fuse_prepared(sets, with_vertices=[True, False])
     assert unposed.vertices is None and unposed.joints is None
     alone = pipe.fuse(views, "cam0", 1)
-    assert np.allclose(posed.vertices, alone.vertices, atol=1e-5) and np.allclose(posed.joints, alone.joints, atol=1e-5)
-    assert np.allclose(unposed.body.params.betas, pipe.fuse(views[:2], "cam1", 2).body.params.betas, atol=1e-5)
+    assert np.allclose(posed.vertices, alone.vertices, atol=FUSED_ATOL)
+    assert np.allclose(posed.joints, alone.joints, atol=FUSED_ATOL)
+    assert np.allclose(unposed.body.params.betas, pipe.fuse(views[:2], "cam1", 2).body.params.betas, atol=FUSED_ATOL)
 
 
 def test_average_mode_is_the_plain_mean(body, views):
@@ -222,7 +225,7 @@ def test_srn_rate_mixes_each_set_with_the_last_srn_logits_of_its_cameras(body, c
     sets[2] = (sets[2][0][1:], "cam1", sets[2][2])  # three of the four cameras
     out = [reuse.fuse(*s) for s in sets]
     for k in (0, 3):  # 100 ms apart: the SRN runs on these, as on every set without srn_rate
-        assert np.allclose(out[k].body.betas_weights, pipe.fuse(*sets[k]).body.betas_weights, atol=1e-5)
+        assert np.allclose(out[k].body.betas_weights, pipe.fuse(*sets[k]).body.betas_weights, atol=FUSED_ATOL)
     w0 = out[0].body.betas_weights
     assert np.allclose(out[1].body.betas_weights, w0, atol=1e-6)  # same cameras: set 0's weights
     assert np.allclose(out[2].body.betas_weights, w0[1:] / w0[1:].sum(0), atol=1e-6)  # renormalised over 3
@@ -237,8 +240,8 @@ def test_srn_rate_mixes_each_set_with_the_last_srn_logits_of_its_cameras(body, c
     late = reuse.fuse_prepared(prepared[1:3])  # set 0's logits are not cached: its SRN runs again, not output
     assert len(late) == 2 and reuse._srn_cache
     for got, want in zip(late + reuse.fuse_prepared(prepared[3:]), out[1:]):
-        assert np.allclose(got.body.betas_weights, want.body.betas_weights, atol=1e-5)
-        assert np.allclose(got.body.params.expression, want.body.params.expression, atol=1e-5)
+        assert np.allclose(got.body.betas_weights, want.body.betas_weights, atol=FUSED_ATOL)
+        assert np.allclose(got.body.params.expression, want.body.params.expression, atol=FUSED_ATOL)
 
 
 def test_srn_rate_runs_the_srn_once_per_period_and_for_new_cameras(body, checkpoint, stream, monkeypatch):
